@@ -1,0 +1,1 @@
+"""Risky environments, one class per module."""
