@@ -12,9 +12,15 @@ give no exact coordinates, so these maps follow their shape: the risky path is s
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass
 
+import numpy as np
+
 WALL, FREE, RISKY, START, GOAL = "#", ".", "x", "S", "G"
+
+# (d_row, d_col) of the four moves, in the Gridworld's action order: up, right, down, left.
+MOVES: tuple[tuple[int, int], ...] = ((-1, 0), (0, 1), (1, 0), (0, -1))
 
 _LAYOUT_TEXT = {
     1: """
@@ -79,6 +85,46 @@ class Layout:
 
     def is_risky(self, cell: tuple[int, int]) -> bool:
         return self.rows[cell[0]][cell[1]] == RISKY
+
+    def distances_to_goal(self, avoid_risky: bool) -> np.ndarray:
+        """Steps to the goal from every cell by breadth-first search (-1 where unreachable).
+
+        With ``avoid_risky`` the search never enters a risky cell (but may start in one).
+        """
+        dist = np.full(self.shape, -1, dtype=np.int64)
+        dist[self.goal] = 0
+        queue = deque([self.goal])
+        while queue:
+            cell = queue.popleft()
+            for d_row, d_col in MOVES:
+                prev = (cell[0] + d_row, cell[1] + d_col)
+                if self.is_wall(prev) or dist[prev] >= 0:
+                    continue
+                dist[prev] = dist[cell] + 1
+                if not (avoid_risky and self.is_risky(prev)):
+                    queue.append(prev)
+        return dist
+
+    def shortest_path(self, avoid_risky: bool, start: tuple[int, int] | None = None) -> list[tuple[int, int]]:
+        """Cells from ``start`` (default: the layout's start) to the goal, both included.
+
+        Ties are broken by the order of :data:`MOVES`, so the path is deterministic.
+        """
+        dist = self.distances_to_goal(avoid_risky)
+        cell = self.start if start is None else start
+        if dist[cell] < 0:
+            raise ValueError(f"the goal cannot be reached from {cell} (avoid_risky={avoid_risky})")
+        path = [cell]
+        while cell != self.goal:
+            cell = next(
+                nxt
+                for d_row, d_col in MOVES
+                if dist[nxt := (cell[0] + d_row, cell[1] + d_col)] == dist[cell] - 1
+                and not self.is_wall(nxt)
+                and not (avoid_risky and self.is_risky(nxt) and nxt != self.goal)
+            )
+            path.append(cell)
+        return path
 
 
 def _parse(text: str) -> Layout:
