@@ -1,0 +1,39 @@
+"""A sweep over specs that skips finished runs, so an interrupted sweep resumes where it stopped."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+from drlhf_algos.benchmark.backends import get_backend
+from drlhf_algos.benchmark.execute import read_result
+from drlhf_algos.benchmark.registry import resolve_method
+from drlhf_algos.benchmark.spec import RunSpec
+
+
+def run_sweep(
+    specs: Sequence[RunSpec],
+    results_dir: str,
+    backend: str = "local",
+    n_workers: int = 1,
+    address: str | None = None,
+    progress: bool = True,
+) -> list[dict]:
+    """Run every spec without a stored result; return all results in the order of ``specs``."""
+    runner = get_backend(backend)
+    for name in sorted({s.method for s in specs}):
+        resolve_method(name)  # fail before any work on a bad method name
+    todo = [s for s in specs if read_result(results_dir, s) is None]
+    bar = None
+    if progress and todo:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=len(todo), desc="runs", unit="run")
+    try:
+        for result in runner(todo, results_dir, n_workers, address=address):
+            if bar is not None:
+                bar.set_postfix_str(f"{result['spec']['method']} seed {result['spec']['seed']}")
+                bar.update()
+    finally:
+        if bar is not None:
+            bar.close()
+    return [read_result(results_dir, s) for s in specs]
