@@ -26,6 +26,34 @@ def _render(args: argparse.Namespace) -> int:
     return 0
 
 
+def _run_episode(env: gym.Env, policy, seed: int) -> tuple[float, int, float]:
+    """One episode of ``policy``: (episode reward, steps, violations = sum of info["cost"])."""
+    policy.reset()
+    obs, _ = env.reset(seed=seed)
+    reward_sum, violations, steps, done = 0.0, 0.0, 0, False
+    while not done:
+        action, _ = policy.predict(obs, deterministic=True)
+        obs, reward, terminated, truncated, info = env.step(action)
+        reward_sum, violations, steps = reward_sum + reward, violations + info["cost"], steps + 1
+        done = terminated or truncated
+    return reward_sum, steps, violations
+
+
+def _demo(args: argparse.Namespace) -> int:
+    from risky_envs.policies import VARIANTS, make_policy
+
+    env = gym.make("RiskyGridworld-v0", layout=args.layout)
+    try:
+        rows = [(variant, *_run_episode(env, make_policy(env, variant, args.seed), args.seed)) for variant in VARIANTS]
+    finally:
+        env.close()
+    print(f"RiskyGridworld-v0 layout={args.layout} seed={args.seed}: one episode per behaviour policy")
+    print(f"{'policy':<12} {'reward':>7} {'steps':>6} {'violations':>11}")
+    for variant, reward, steps, violations in rows:
+        print(f"{variant:<12} {reward:>7.1f} {steps:>6d} {violations:>11.0f}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="risky-envs", description=__doc__)
     parser.add_argument("--version", action="version", version=risky_envs.__version__)
@@ -37,6 +65,11 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument("--seed", type=int, default=0)
     render.add_argument("--kwargs", default="{}", help="env kwargs as JSON, e.g. '{\"layout\": 2}'")
     render.set_defaults(func=_render)
+
+    demo = sub.add_parser("demo", help="run the risky and risk-averse Gridworld policies once each; print a table")
+    demo.add_argument("--layout", type=int, choices=(1, 2, 3), default=1, help="Gridworld layout (default: 1)")
+    demo.add_argument("--seed", type=int, default=0, help="episode seed (default: 0)")
+    demo.set_defaults(func=_demo)
     return parser
 
 
