@@ -149,10 +149,11 @@ class RiskyGridworldEnv(gym.Env):
         return self.cell_coords(self._cell)
 
     def _moves_from(self, index: int) -> tuple[int, ...]:
+        """The cell index each action leads to from ``index`` (itself where a wall blocks; walls map to themselves)."""
         row, col = self.cell_coords(index)
-        targets = [(row + d_row, col + d_col) for d_row, d_col in MOVES]
         if self.layout.is_wall((row, col)):
             return (index,) * len(MOVES)
+        targets = [(row + d_row, col + d_col) for d_row, d_col in MOVES]
         return tuple(index if self.layout.is_wall(t) else self.cell_index(t) for t in targets)
 
     def _make_observation_space(self, n_cells: int) -> spaces.Space:
@@ -182,14 +183,17 @@ class RiskyGridworldEnv(gym.Env):
 
     # ---- gym.Env -------------------------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
-        super().reset(seed=seed)
-        self._cell = self._start
+        start = self._start
         if options and options.get("start_cell") is not None:
-            self._cell = self._checked_start_cell(options["start_cell"])
+            start = self._checked_start_cell(options["start_cell"])  # before any state changes
+        super().reset(seed=seed)
+        self._cell = start
         return self._observe(self._cell), self._info(self._cell, 0.0, False)
 
     def _checked_start_cell(self, cell) -> int:
         try:
+            if isinstance(cell, str):
+                raise TypeError
             row, col = (int(v) for v in cell)
         except (TypeError, ValueError):
             raise ValueError(f"options['start_cell'] must be a (row, col) pair, got {cell!r}") from None

@@ -179,9 +179,11 @@ def test_invalid_action_and_start_cell_raise_value_error():
         with pytest.raises(ValueError, match="action"):
             env.step(action)
     assert env.agent_cell == LAYOUTS[1].start
-    for cell in [(0, 0), (99, 1), "a", (1,)]:
+    env.step(0)
+    for cell in [(0, 0), (99, 1), "12", (1,), 3.5]:
         with pytest.raises(ValueError, match="start_cell"):
             env.reset(options={"start_cell": cell})
+    assert env.agent_cell == (4, 1)  # a refused reset leaves the episode as it was
 
 
 @pytest.mark.parametrize("render_mode", ["rgb_array", "ansi"])
