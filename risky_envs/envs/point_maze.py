@@ -25,7 +25,8 @@ RENDER_MODES = ("human", "rgb_array", "depth_array")
 GOAL_RADIUS = 0.45
 """Distance to the goal centre that counts as reached (gymnasium-robotics' fixed threshold)."""
 MAX_NOISE_STD = 0.1
-"""Largest ``noise_std``: a kick must stay far below the half-thickness (0.5) of a wall, or the ball could pass it."""
+"""Largest ``noise_std``: beyond it, kicks in the 1 m corridors would be truncated at the walls too often to be
+Gaussian (see the class docstring, Risky regions)."""
 MAX_SPEED = 10.0
 """Bound of the observed velocity components; the state is clipped to it after each step. This never changes the
 dynamics (upstream clips the velocity to 5 before each physics step) and is seldom reached (at most 7 was seen in
@@ -135,10 +136,15 @@ class RiskyPointMazeEnv(PointMazeEnv, _MazeWithRiskyTiles):
     ``s' = f(s, a) + N(0, noise_std)`` on the full state: after the physics step it adds independent
     ``N(0, noise_std^2)`` noise to x, y, vx and vy (drawn from ``self.np_random``), writes the state back
     (``mj_forward``) and computes observation, reward and termination from the perturbed state. A position kick
-    of 0.05 m is as large as one full-speed step, so the noise is felt; a kick into a wall is resolved by MuJoCo's
-    contact on the next step. Every ``reset`` and ``step`` info holds ``cost`` (1.0 when the returned
-    observation is inside, else 0.0), ``in_risky_region`` (the same as a bool), the reward term (0.0 at reset)
-    and upstream's ``success`` (``d <= 0.45``). Episode violations = the sum of ``cost`` over the steps.
+    of 0.05 m is as large as one full-speed step, so the noise is felt. Near walls the kick is truncated: MuJoCo
+    loses the contact direction once the ball's centre is inside a wall box and lets the ball fall through, so
+    a position kick that would put the centre in a wall cell is dropped (the velocity kick stays) and one that
+    lands in a free cell is clipped to one ball radius off that cell's walls. Away from walls (more than
+    ``0.1 + |kick|`` from them) the noise is exactly Gaussian.
+
+    Every ``reset`` and ``step`` info holds ``cost`` (1.0 when the returned observation is inside, else 0.0),
+    ``in_risky_region`` (the same as a bool), the reward term (0.0 at reset) and upstream's ``success``
+    (``d <= 0.45``), always these four keys. Episode violations = the sum of ``cost`` over the steps.
 
     ## Version History
     - v0: Initial version (gymnasium-robotics 1.4 ``PointMazeEnv``, i.e. PointMaze v3 physics).
