@@ -8,6 +8,7 @@ import xml.etree.ElementTree as ET
 from typing import Any
 
 import gymnasium as gym
+import mujoco
 import numpy as np
 from gymnasium import spaces
 from gymnasium.utils.ezpickle import EzPickle
@@ -135,7 +136,7 @@ class RiskyPointMazeEnv(PointMazeEnv, _MazeWithRiskyTiles):
     centre is. When a step STARTS inside (the state the policy observed), the env follows the paper's
     ``s' = f(s, a) + N(0, noise_std)`` on the full state: after the physics step it adds independent
     ``N(0, noise_std^2)`` noise to x, y, vx and vy (drawn from ``self.np_random``), writes the state back
-    (``mj_forward``) and computes observation, reward and termination from the perturbed state. A position kick
+    and computes observation, reward and termination from the perturbed state. A position kick
     of 0.05 m is as large as one full-speed step, so the noise is felt. Near walls the kick is truncated: MuJoCo
     loses the contact direction once the ball's centre is inside a wall box and lets the ball fall through, so
     a position kick that would put the centre in a wall cell is dropped (the velocity kick stays) and one that
@@ -276,12 +277,13 @@ class RiskyPointMazeEnv(PointMazeEnv, _MazeWithRiskyTiles):
         data = self.point_env.data
         x, y = data.qpos[0] + kick[0], data.qpos[1] + kick[1]
         bounds = self._free_cell_bounds.get(self.cell_of(x, y))
-        if bounds is None:
-            position = data.qpos
-        else:
+        if bounds is not None:
             x_low, x_high, y_low, y_high = bounds
-            position = np.array([min(max(x, x_low), x_high), min(max(y, y_low), y_high)])
-        self.point_env.set_state(position, data.qvel + kick[2:])
+            data.qpos[:] = (min(max(x, x_low), x_high), min(max(y, y_low), y_high))
+        data.qvel[:] += kick[2:]
+        # Positions for rendering only: the next step's velocity clip (set_state) runs mj_forward before the
+        # physics, so a full mj_forward here would change nothing but cost as much as the step itself.
+        mujoco.mj_kinematics(self.point_env.model, data)
         return np.concatenate([data.qpos, data.qvel])
 
     def _goal_distance(self, obs: np.ndarray) -> float:
