@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import os
 
 import gymnasium as gym
 import numpy as np
@@ -90,6 +91,7 @@ def test_noise_free_dynamics_are_upstream_point_maze():
     # The risky tiles are visual only: with noise 0 the physics is gymnasium-robotics' bit for bit.
     ours = RiskyPointMazeEnv(2, noise_std=0.0)
     upstream = PointMazeEnv(maze_map=to_maze_map(LAYOUTS[2]), continuing_task=False)
+    os.remove(upstream.tmp_xml_file_path)  # upstream leaves its generated MJCF in the temp directory
     ours.reset(seed=0)
     upstream.reset(seed=0)
     assert ours.model.ngeom == upstream.model.ngeom + len(LAYOUTS[2].risky_cells)
