@@ -46,7 +46,7 @@ class RiskySwimmerEnv(RiskyNavigationMixin, SwimmerEnv):
 
     ## Arguments
     | Parameter           | Type              | Default      | Description                                       |
-    |---------------------|-------------------|--------------|-----------------------------------------------------------|
+    |---------------------|-------------------|--------------|---------------------------------------------------|
     | `start`             | (float, float)    | `(1, 1)`     | initial root position                             |
     | `goal`              | (float, float)    | `(5, 5)`     | goal position                                     |
     | `goal_radius`       | float > 0         | `1.0`        | success / termination distance                    |
