@@ -38,7 +38,7 @@ def run_episode(env: gym.Env, policy, seed: int) -> dict:
         steps += 1
         if terminated or truncated:
             break
-    success = info["distance_to_goal"] < env.unwrapped._goal_radius
+    success = info["distance_to_goal"] < env.unwrapped.goal_radius
     return {"steps": steps, "return": ret, "in_region": in_region, "success": success}
 
 

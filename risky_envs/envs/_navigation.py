@@ -43,6 +43,14 @@ class RiskyNavigationMixin:
                 f"start must be farther than goal_radius={self._goal_radius} from goal={self._goal}, got {self._start}"
             )
 
+    # read-only task geometry, for behaviour policies, oracles and plots
+    start = property(lambda self: self._start, doc="Initial root position (x, y).")
+    goal = property(lambda self: self._goal, doc="Goal position (x, y).")
+    goal_radius = property(lambda self: self._goal_radius, doc="Success / termination distance to the goal.")
+    risky_center = property(lambda self: self._risky_center, doc="Centre (x, y) of the risky circle.")
+    risky_radius = property(lambda self: self._risky_radius, doc="Radius of the risky circle.")
+    noise_std = property(lambda self: self._noise_std, doc="Std of the position noise inside the circle.")
+
     def _place_start(self) -> None:
         """Move the initial root position (which reset noise perturbs) to ``start``."""
         self.init_qpos[0:2] = self._start

@@ -61,9 +61,9 @@ class AntMPCPolicy:
         self._mujoco = mujoco
         self._env = env
         self.risky = bool(risky)
-        self._goal = np.asarray(env._goal, dtype=float)
-        self._center = np.asarray(env._risky_center, dtype=float)
-        self._radius = float(env._risky_radius)
+        self._goal = np.asarray(env.goal, dtype=float)
+        self._center = np.asarray(env.risky_center, dtype=float)
+        self._radius = float(env.risky_radius)
         self._rng = np.random.default_rng(seed)
         self._spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
         self._state = np.empty(mujoco.mj_stateSize(env.model, self._spec))

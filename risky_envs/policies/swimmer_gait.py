@@ -39,9 +39,9 @@ class SwimmerGaitPolicy:
     def __init__(self, env, risky: bool, seed: int | None = None):
         self._env = env
         self.risky = bool(risky)
-        self._goal = np.asarray(env._goal, dtype=float)
-        self._center = np.asarray(env._risky_center, dtype=float)
-        self._avoid_radius = env._risky_radius + AVERSE_MARGIN
+        self._goal = np.asarray(env.goal, dtype=float)
+        self._center = np.asarray(env.risky_center, dtype=float)
+        self._avoid_radius = env.risky_radius + AVERSE_MARGIN
         self._rng = np.random.default_rng(seed)
         self._omega = 2 * math.pi * FREQUENCY_HZ
         self.reset()

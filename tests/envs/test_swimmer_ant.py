@@ -102,7 +102,7 @@ def test_reward_terms_follow_their_formulas(env_id):
     obs, info = env.reset(seed=2)
     assert info["reward_distance"] == 0.0 and info["reward_speed"] == 0.0
     reset_keys = set(info)
-    goal = np.array(env.unwrapped._goal)
+    goal = np.array(env.unwrapped.goal)
     for _ in range(50):
         obs, reward, _, _, info = env.step(env.action_space.sample())
         assert set(info) == reset_keys
@@ -125,7 +125,7 @@ def _place(env, xy) -> None:
 def test_episode_terminates_within_goal_radius(env_id, distance, terminated):
     env = ENVS[env_id]()
     env.reset(seed=0)
-    goal = np.array(env._goal)
+    goal = np.array(env.goal)
     _place(env, goal - distance / math.sqrt(2))
     _, _, term, trunc, info = env.step(np.zeros(env.action_space.shape, dtype=np.float32))
     assert term is terminated and trunc is False
@@ -181,7 +181,7 @@ def test_observation_has_position_and_documented_size(env_id, kwargs, dim):
     env = gym.make(env_id, **kwargs)
     obs, info = env.reset(seed=0)
     assert env.observation_space.shape == obs.shape == (dim,)
-    start = np.array(env.unwrapped._start)
+    start = np.array(env.unwrapped.start)
     assert np.all(np.abs(obs[:2] - start) <= 0.1)  # reset noise scale
     assert (obs[0], obs[1]) == (info["x_position"], info["y_position"])
 
@@ -190,7 +190,7 @@ def test_observation_has_position_and_documented_size(env_id, kwargs, dim):
 def test_pickle_keeps_constructor_arguments(env_id):
     env = gym.make(env_id, risky_center=[4.0, 3.5], noise_std=0.1)  # lists, as JSON gives them
     clone = pickle.loads(pickle.dumps(env))
-    assert clone.unwrapped._risky_center == (4.0, 3.5) and clone.unwrapped._noise_std == 0.1
+    assert clone.unwrapped.risky_center == (4.0, 3.5) and clone.unwrapped.noise_std == 0.1
 
 
 @pytest.fixture(scope="module")
