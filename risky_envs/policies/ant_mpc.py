@@ -105,7 +105,10 @@ class AntMPCPolicy:
         return (distance + penalty).mean(axis=1) + FINAL_WEIGHT * distance[:, -1]
 
     def predict(self, observation=None, state=None, episode_start=None, deterministic: bool = True):
-        """Plan from the env's current physics state; return ``(action, None)`` (the observation is not needed)."""
+        """Plan from the env's current physics state; return ``(action, None)`` (the observation is not needed).
+
+        ``deterministic`` is accepted for SB3 compatibility: the plan sampling is always on, seeded by ``seed``.
+        """
         mj, model, data = self._mujoco, self._env.model, self._env.data
         mj.mj_getState(model, data, self._state, self._spec)
         plans = self._candidates()

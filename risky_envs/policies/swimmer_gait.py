@@ -69,7 +69,10 @@ class SwimmerGaitPolicy:
         return math.atan2(to_center[1], to_center[0]) - AVERSE_SIDE * offset, True
 
     def predict(self, observation=None, state=None, episode_start=None, deterministic: bool = True):
-        """Return ``(action, None)`` for the env's current state (the observation is not needed)."""
+        """Return ``(action, None)`` for the env's current state (the observation is not needed).
+
+        ``deterministic`` is accepted for SB3 compatibility: the gait is deterministic given its seeded phase.
+        """
         qpos, qvel = self._env.data.qpos, self._env.data.qvel
         time = float(self._env.data.time)
         if time <= self._last_time:  # the env was reset without reset() being called
