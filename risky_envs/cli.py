@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 
 import gymnasium as gym
@@ -14,6 +15,8 @@ import risky_envs
 def _render(args: argparse.Namespace) -> int:
     from risky_envs._png import write_png
 
+    if not os.environ.get("DISPLAY"):
+        os.environ.setdefault("MUJOCO_GL", "egl")  # headless: MuJoCo envs render offscreen through EGL
     kwargs = json.loads(args.kwargs)
     env = gym.make(args.env_id, render_mode="rgb_array", **kwargs)
     try:
