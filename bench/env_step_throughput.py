@@ -17,8 +17,11 @@ import statistics
 import time
 
 import gymnasium as gym
+import gymnasium_robotics
 
 import risky_envs  # noqa: F401  (registers the risky envs)
+
+gym.register_envs(gymnasium_robotics)  # PointMaze_UMaze-v3, the peer of RiskyPointMaze
 
 _EVERYWHERE = {"risky_center": [0.0, 0.0], "risky_radius": 1e6}
 
