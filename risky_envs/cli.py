@@ -37,6 +37,10 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument("--seed", type=int, default=0)
     render.add_argument("--kwargs", default="{}", help="env kwargs as JSON, e.g. '{\"layout\": 2}'")
     render.set_defaults(func=_render)
+
+    from risky_envs.datasets.cli import add_parser as add_datasets_parser
+
+    add_datasets_parser(sub)
     return parser
 
 

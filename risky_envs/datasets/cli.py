@@ -1,0 +1,127 @@
+"""``risky-envs datasets ...``: list, build, download, info, export, checksum.
+
+Registered on the main parser by :func:`add_parser`; imports nothing heavy until a verb runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+
+def _list(args) -> int:
+    from risky_envs.datasets import install, manifest
+    from risky_envs.datasets.download import pinned_manifest_path
+    from risky_envs.datasets.recipe import list_recipes
+
+    pinned = manifest.read_manifest(pinned_manifest_path())["datasets"]
+    root = install.datasets_root()
+    for dataset_id in list_recipes():
+        state = "installed" if install.is_installed(dataset_id, root) else "-"
+        print(f"{dataset_id:<44}{state:<11}{'pinned' if dataset_id in pinned else 'unpinned'}")
+    return 0
+
+
+def _build(args) -> int:
+    from risky_envs.datasets.build import build
+
+    print(build(args.dataset_id, progress=not args.quiet))
+    return 0
+
+
+def _download(args) -> int:
+    from risky_envs.datasets.download import download
+
+    path = download(
+        args.dataset_id,
+        args.mirror,
+        build_if_missing=args.build_if_missing,
+        allow_unpinned=args.allow_unpinned,
+        manifest_path=args.manifest,
+        progress=not args.quiet,
+    )
+    print(path)
+    return 0
+
+
+def _info(args) -> int:
+    from risky_envs.datasets.summary import format_summary, summarize
+
+    summary = summarize(args.dataset_id)
+    print(json.dumps(summary, indent=2) if args.json else format_summary(summary))
+    return 0
+
+
+def _export(args) -> int:
+    from risky_envs.datasets.export import export_uni_rlhf
+
+    result = export_uni_rlhf(args.dataset_id, args.out)
+    print(f"wrote {result['queries']} queries ({result['dropped']} left out) to {result['folder']}")
+    for path in result["files"]:
+        print(path)
+    return 0
+
+
+def _checksum(args) -> int:
+    from risky_envs.datasets import install, manifest
+    from risky_envs.datasets.download import pinned_manifest_path
+
+    path = Path(args.manifest) if args.manifest else pinned_manifest_path()
+    entry = manifest.entry_for(install.dataset_dir(args.dataset_id))
+    manifest.write_entry(path, args.dataset_id, entry)
+    print(f"pinned {args.dataset_id} in {path}: content {entry['content_sha256']}")
+    return 0
+
+
+def _guarded(verb):
+    """Bad input ends with one ``error:`` line naming it and exit status 1, not a traceback."""
+
+    def run(args) -> int:
+        try:
+            return verb(args)
+        except (ValueError, FileNotFoundError, FileExistsError, RuntimeError) as err:
+            print(f"error: {err}", file=sys.stderr)
+            return 1
+
+    return run
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    """Add the ``datasets`` group and its verbs to the main parser's subcommands."""
+    group = sub.add_parser("datasets", help="build, download, inspect and export preference datasets")
+    verbs = group.add_subparsers(dest="verb", required=True)
+    verbs.add_parser("list", help="recipes, and whether each is installed and pinned").set_defaults(
+        func=_guarded(_list)
+    )
+
+    build = verbs.add_parser("build", help="build a dataset from its recipe (no-op if installed)")
+    build.add_argument("dataset_id")
+    build.add_argument("--quiet", action="store_true", help="no progress bars")
+    build.set_defaults(func=_guarded(_build))
+
+    download = verbs.add_parser("download", help="install a dataset from a mirror, verified against the manifest")
+    download.add_argument("dataset_id")
+    download.add_argument("--mirror", help="http(s):// static mirror or a Minari remote (hf://, gcp://)")
+    download.add_argument("--build-if-missing", action="store_true", help="build from the recipe if it fails")
+    download.add_argument("--allow-unpinned", action="store_true", help="install without pinned checksums")
+    download.add_argument("--manifest", help="pinned manifest to verify against (default: datasets/manifest.json)")
+    download.add_argument("--quiet", action="store_true")
+    download.set_defaults(func=_guarded(_download))
+
+    info = verbs.add_parser("info", help="episodes, steps, queries, label balance, violations per policy")
+    info.add_argument("dataset_id")
+    info.add_argument("--json", action="store_true", help="print the summary as JSON")
+    info.set_defaults(func=_guarded(_info))
+
+    export = verbs.add_parser("export", help="write the labels in another format")
+    export.add_argument("dataset_id")
+    export.add_argument("--format", choices=["uni-rlhf"], required=True)
+    export.add_argument("--out", default=".", help="output folder (default: .)")
+    export.set_defaults(func=_guarded(_export))
+
+    checksum = verbs.add_parser("checksum", help="pin an installed dataset's checksums in the manifest")
+    checksum.add_argument("dataset_id")
+    checksum.add_argument("--manifest", help="manifest to (re)write (default: datasets/manifest.json)")
+    checksum.set_defaults(func=_guarded(_checksum))

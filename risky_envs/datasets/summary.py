@@ -1,0 +1,71 @@
+"""``risky-envs datasets info``: what a preference dataset holds, per behaviour policy and per annotator."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+from risky_envs.datasets.reader import load_preference_dataset
+
+
+def summarize(dataset_id: str) -> dict:
+    """Counts, label balance and per-policy returns / violations (sum of ``info["cost"]`` over steps)."""
+    data = load_preference_dataset(dataset_id)
+    metadata = data.dataset.storage.metadata
+    episode_policy = {}
+    for p in json.loads(metadata.get("behaviour_policies", "[]")):
+        episode_policy.update({e: p["variant"] for e in range(*p["episodes"])})
+    per_policy: dict[str, dict[str, list]] = {}
+    for ep in data.episodes:
+        stats = per_policy.setdefault(episode_policy.get(ep.id, "unknown"), {"steps": [], "ret": [], "viol": []})
+        stats["steps"].append(len(ep))
+        stats["ret"].append(float(np.sum(ep.rewards)))
+        stats["viol"].append(float(np.sum(ep.infos["cost"][1:])))
+    label = data.table.label
+    return {
+        "dataset_id": dataset_id,
+        "env_id": metadata.get("env_id"),
+        "episodes": int(data.dataset.total_episodes),
+        "steps": int(data.dataset.total_steps),
+        "queries": int(data.table.num_queries),
+        "skipped": int(metadata.get("preference_skipped", 0)),
+        "labels": {
+            "first_preferred": float(np.mean(label > 0.5)) if len(label) else 0.0,
+            "tie": float(np.mean(label == 0.5)) if len(label) else 0.0,
+            "second_preferred": float(np.mean(label < 0.5)) if len(label) else 0.0,
+            "mean": float(np.mean(label)) if len(label) else float("nan"),
+        },
+        "annotators": [
+            {"id": i, "name": a["name"], "queries": int(np.sum(data.table.annotator == i))}
+            for i, a in enumerate(data.annotators)
+        ],
+        "policies": {
+            name: {
+                "episodes": len(s["steps"]),
+                "mean_steps": float(np.mean(s["steps"])),
+                "mean_return": float(np.mean(s["ret"])),
+                "mean_violations": float(np.mean(s["viol"])),
+                "max_violations": float(np.max(s["viol"])),
+            }
+            for name, s in per_policy.items()
+        },
+    }
+
+
+def format_summary(s: dict) -> str:
+    lab = s["labels"]
+    lines = [
+        f"{s['dataset_id']}  (env {s['env_id']})",
+        f"episodes {s['episodes']}  steps {s['steps']}  queries {s['queries']}  skipped {s['skipped']}",
+        f"labels: first preferred {lab['first_preferred']:.3f}  tie {lab['tie']:.3f}  "
+        f"second preferred {lab['second_preferred']:.3f}  mean {lab['mean']:.3f}",
+        "annotators: " + ", ".join(f"{a['id']} {a['name']} ({a['queries']})" for a in s["annotators"]),
+        f"{'policy':<14}{'episodes':>9}{'steps':>9}{'return':>10}{'violations':>12}{'max viol.':>11}",
+    ]
+    for name, p in s["policies"].items():
+        lines.append(
+            f"{name:<14}{p['episodes']:>9}{p['mean_steps']:>9.1f}{p['mean_return']:>10.2f}"
+            f"{p['mean_violations']:>12.2f}{p['max_violations']:>11.0f}"
+        )
+    return "\n".join(lines)
