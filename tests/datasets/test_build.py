@@ -14,13 +14,14 @@ import gymnasium as gym
 import minari
 import numpy as np
 import pytest
-from conftest import TINY
 
 from risky_envs.datasets import build as build_module
 from risky_envs.datasets import manifest
 from risky_envs.datasets.build import build
 from risky_envs.datasets.reader import load_preference_dataset
 from risky_envs.datasets.recipe import load_recipe
+
+TINY = "toy/chain-tiny-v0"
 
 
 def test_minari_integrity(built):
