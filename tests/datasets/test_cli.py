@@ -1,0 +1,57 @@
+"""The ``risky-envs datasets`` verbs, end to end in-process."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from risky_envs.cli import main
+
+TINY = "toy/chain-tiny-v0"
+
+
+def run(capsys, *argv) -> tuple[int, str, str]:
+    code = main(["datasets", *argv])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_build_list_info_export_checksum(capsys, minari_root, tmp_path):
+    code, out, _ = run(capsys, "list")
+    assert code == 0 and TINY in out and "installed" not in out
+    code, out, _ = run(capsys, "build", TINY, "--quiet")
+    assert code == 0 and out.strip() == str(minari_root.resolve() / TINY)
+    code, out, _ = run(capsys, "list")
+    assert f"{TINY}" in out and "installed" in out
+    code, out, _ = run(capsys, "info", TINY)
+    assert code == 0 and "episodes 12" in out and "queries 40" in out and "risk_averse" in out
+    code, out, _ = run(capsys, "info", TINY, "--json")
+    summary = json.loads(out)
+    assert summary["policies"]["risk_averse"]["mean_violations"] == 0.0
+    assert summary["policies"]["risky"]["mean_violations"] > 0
+    assert summary["annotators"] == [{"id": 0, "name": "paper", "queries": 40}]
+    assert sum(summary["labels"][k] for k in ("first_preferred", "tie", "second_preferred")) == pytest.approx(1.0)
+    code, out, _ = run(capsys, "export", TINY, "--format", "uni-rlhf", "--out", str(tmp_path / "export"))
+    assert code == 0 and "wrote 40 queries" in out
+    assert (tmp_path / "export" / "toy-chain-tiny-v0_transitions.npz").exists()
+    pinned = tmp_path / "manifest.json"
+    code, out, _ = run(capsys, "checksum", TINY, "--manifest", str(pinned))
+    entry = json.loads(pinned.read_text())["datasets"][TINY]
+    assert code == 0 and set(entry["files"]) == {"data/main_data.hdf5", "data/metadata.json", "data/preferences.csv"}
+
+
+def test_download_with_build_if_missing(capsys, minari_root, monkeypatch):
+    monkeypatch.delenv("RISKY_ENVS_MIRROR", raising=False)
+    with pytest.warns(UserWarning, match="recipe"):
+        code, out, _ = run(capsys, "download", TINY, "--build-if-missing", "--quiet")
+    assert code == 0 and out.strip() == str(minari_root.resolve() / TINY)
+
+
+def test_bad_input_is_one_error_line(capsys):
+    code, _, err = run(capsys, "build", "toy/missing-v0")
+    assert code == 1 and err.startswith("error: no recipe for 'toy/missing-v0'")
+    code, _, err = run(capsys, "download", "../escape-v0")
+    assert code == 1 and "dataset id must look like" in err
+    code, _, err = run(capsys, "info", TINY)
+    assert code == 1 and "not found locally" in err
