@@ -1,0 +1,113 @@
+"""Dataset build throughput against raw env stepping with the same behaviour policies.
+
+Three timings per repeat, interleaved so machine load hits them alike (median of the repeats reported):
+
+- raw:     ``policy.predict`` + ``env.step`` over the episodes, nothing recorded;
+- collect: the builder's ``run_episode`` (records every step, stacks the arrays);
+- build:   the whole ``risky_envs.datasets.build`` (collect + segment pairs + labels + Minari HDF5 write +
+           metadata + atomic install) into a temporary datasets root.
+
+Goal: collector overhead ``collect / raw - 1`` and ``build / raw - 1`` at most 15%. The last line is the ratio
+``build / raw``.
+
+    python bench/dataset_build.py --env-id RiskyGridworld-v0 --kwargs '{"layout": 1}' --episodes 100
+    PYTHONPATH=tests/datasets python bench/dataset_build.py --env-id toy_chain:RiskyToyChain-v0  # no real env
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import statistics
+import sys
+import tempfile
+import time
+
+import gymnasium as gym
+
+import risky_envs  # noqa: F401  (registers the envs)
+from risky_envs.datasets.build import build, derive_seed
+from risky_envs.datasets.collect import run_episode
+from risky_envs.datasets.recipe import AnnotatorSpec, OracleSpec, Recipe
+from risky_envs.policies import make_policy
+
+
+def raw_steps(recipe: Recipe) -> int:
+    steps = 0
+    for i, variant in enumerate(recipe.policies):
+        env = gym.make(recipe.env_id, **recipe.env_kwargs)
+        policy = make_policy(env, variant, derive_seed(recipe.seed, 1, i))
+        for j in range(recipe.episodes_per_policy):
+            policy.reset()
+            obs, _ = env.reset(seed=derive_seed(recipe.seed, 0, i, j))
+            done = False
+            while not done:
+                action, _ = policy.predict(obs, deterministic=True)
+                obs, _, terminated, truncated, _ = env.step(action)
+                done = terminated or truncated
+                steps += 1
+        env.close()
+    return steps
+
+
+def collect_steps(recipe: Recipe) -> int:
+    steps = 0
+    for i, variant in enumerate(recipe.policies):
+        env = gym.make(recipe.env_id, **recipe.env_kwargs)
+        policy = make_policy(env, variant, derive_seed(recipe.seed, 1, i))
+        for j in range(recipe.episodes_per_policy):
+            steps += len(run_episode(env, policy, derive_seed(recipe.seed, 0, i, j)))
+        env.close()
+    return steps
+
+
+def full_build(recipe: Recipe, repeat: int) -> None:
+    with tempfile.TemporaryDirectory() as root:
+        os.environ["MINARI_DATASETS_PATH"] = root
+        build(dataclasses.replace(recipe, dataset_id=f"bench/build{repeat}-v0"))
+
+
+def timed(fn, *args) -> float:
+    start = time.perf_counter()
+    fn(*args)
+    return time.perf_counter() - start
+
+
+def main(argv=None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--env-id", default="RiskyGridworld-v0")
+    parser.add_argument("--kwargs", default='{"layout": 1}', help="env kwargs as JSON")
+    parser.add_argument("--episodes", type=int, default=100, help="episodes per policy")
+    parser.add_argument("--queries", type=int, default=2000)
+    parser.add_argument("--segment-length", type=int, default=8)
+    parser.add_argument("--repeats", type=int, default=5)
+    args = parser.parse_args(argv)
+    recipe = Recipe(
+        dataset_id="bench/build-v0",
+        env_id=args.env_id,
+        env_kwargs=json.loads(args.kwargs),
+        episodes_per_policy=args.episodes,
+        num_queries=args.queries,
+        segment_length=args.segment_length,
+        annotators=(AnnotatorSpec("paper", OracleSpec("policy_preference", {"p_risky": 0.6})),),
+    )
+    steps = raw_steps(recipe)  # warm-up (imports, JIT-free but caches) and the step count
+    times: dict[str, list[float]] = {"raw": [], "collect": [], "build": []}
+    for r in range(args.repeats):
+        times["raw"].append(timed(raw_steps, recipe))
+        times["collect"].append(timed(collect_steps, recipe))
+        times["build"].append(timed(full_build, recipe, r))
+    med = {k: statistics.median(v) for k, v in times.items()}
+    print(f"env {args.env_id} {args.kwargs}: {2 * args.episodes} episodes, {steps} steps, {args.queries} queries")
+    for name, seconds in med.items():
+        runs = ", ".join(f"{t:.3f}" for t in times[name])
+        print(f"{name:<8} {seconds:8.3f} s  {steps / seconds:10.0f} steps/s  (runs: {runs})")
+    print(f"collector overhead (collect / raw - 1): {med['collect'] / med['raw'] - 1:+.1%}")
+    print(f"build overhead (build / raw - 1): {med['build'] / med['raw'] - 1:+.1%}  (goal <= +15%)")
+    print(f"build / raw ratio: {med['build'] / med['raw']:.3f}")
+
+
+if __name__ == "__main__":
+    sys.exit(main())
