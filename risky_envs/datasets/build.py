@@ -69,19 +69,32 @@ def build(recipe: Recipe | str, *, progress: bool = False, make_policy=None) -> 
     """Build ``recipe`` (or the recipe of a dataset id) unless already installed; return the dataset folder.
 
     Runs under the id's lock and installs with one rename (see :mod:`risky_envs.datasets.install`), so a build
-    killed midway leaves nothing listed and concurrent builds of one id do not interfere.
+    killed midway leaves nothing listed and concurrent builds of one id do not interfere. An installed dataset
+    of that id built from a *different* recipe is an error (delete it with ``minari.delete_dataset`` first).
+    ``make_policy(env, variant, seed)`` builds the behaviour policies (default:
+    :func:`risky_envs.policies.make_policy`; any object with SB3's ``predict`` will do).
     """
     if isinstance(recipe, str):
         recipe = load_recipe(recipe)
     root = install.datasets_root()
     with install.id_lock(recipe.dataset_id, root):
         if install.is_installed(recipe.dataset_id, root):
-            return install.dataset_dir(recipe.dataset_id, root)
+            return _check_same_recipe(install.dataset_dir(recipe.dataset_id, root), recipe)
         with install.staging_dir(recipe.dataset_id, root) as stage:
             episodes, variants, classes = collect(recipe, progress, make_policy)
             prefs, skipped = label(recipe, episodes, variants)
             _write(stage, recipe, episodes, variants, classes, prefs, skipped)
             return install.install_staged(stage / recipe.dataset_id, recipe.dataset_id, root)
+
+
+def _check_same_recipe(folder: Path, recipe: Recipe) -> Path:
+    metadata = json.loads((folder / "data" / "metadata.json").read_text())
+    if metadata.get("recipe") != json.dumps(recipe.to_dict(), sort_keys=True):
+        raise ValueError(
+            f"{recipe.dataset_id} is installed at {folder} but was built from a different recipe; "
+            "delete it (minari.delete_dataset) to rebuild, or give the new recipe a new version"
+        )
+    return folder
 
 
 def _write(stage: Path, recipe: Recipe, episodes, variants, classes, prefs, skipped: int) -> None:

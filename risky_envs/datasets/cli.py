@@ -27,7 +27,8 @@ def _list(args) -> int:
 def _build(args) -> int:
     from risky_envs.datasets.build import build
 
-    print(build(args.dataset_id, progress=not args.quiet))
+    for dataset_id in args.dataset_ids:
+        print(build(dataset_id, progress=not args.quiet))
     return 0
 
 
@@ -69,9 +70,12 @@ def _checksum(args) -> int:
     from risky_envs.datasets.download import pinned_manifest_path
 
     path = Path(args.manifest) if args.manifest else pinned_manifest_path()
-    entry = manifest.entry_for(install.dataset_dir(args.dataset_id))
-    manifest.write_entry(path, args.dataset_id, entry)
-    print(f"pinned {args.dataset_id} in {path}: content {entry['content_sha256']}")
+    for dataset_id in args.dataset_ids:
+        if not install.is_installed(dataset_id):
+            raise FileNotFoundError(f"{dataset_id} is not installed (build or download it first)")
+        entry = manifest.entry_for(install.dataset_dir(dataset_id))
+        manifest.write_entry(path, dataset_id, entry)
+        print(f"pinned {dataset_id} in {path}: content {entry['content_sha256']}")
     return 0
 
 
@@ -96,8 +100,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         func=_guarded(_list)
     )
 
-    build = verbs.add_parser("build", help="build a dataset from its recipe (no-op if installed)")
-    build.add_argument("dataset_id")
+    build = verbs.add_parser("build", help="build datasets from their recipes (no-op if installed)")
+    build.add_argument("dataset_ids", nargs="+", metavar="ID")
     build.add_argument("--quiet", action="store_true", help="no progress bars")
     build.set_defaults(func=_guarded(_build))
 
@@ -121,7 +125,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     export.add_argument("--out", default=".", help="output folder (default: .)")
     export.set_defaults(func=_guarded(_export))
 
-    checksum = verbs.add_parser("checksum", help="pin an installed dataset's checksums in the manifest")
-    checksum.add_argument("dataset_id")
+    checksum = verbs.add_parser("checksum", help="pin installed datasets' checksums in the manifest")
+    checksum.add_argument("dataset_ids", nargs="+", metavar="ID")
     checksum.add_argument("--manifest", help="manifest to (re)write (default: datasets/manifest.json)")
     checksum.set_defaults(func=_guarded(_checksum))

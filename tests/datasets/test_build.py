@@ -79,6 +79,14 @@ def test_preference_table_invariants_and_metadata(built):
     assert set(json.loads(metadata["library_versions"])) >= {"gymnasium", "gymnasium-robotics", "mujoco", "minari"}
 
 
+def test_rebuilding_is_a_no_op_but_a_changed_recipe_is_refused(built):
+    recipe = load_recipe(TINY)
+    assert build(recipe) == built
+    with pytest.raises(ValueError, match="different recipe"):
+        build(dataclasses.replace(recipe, num_queries=41))
+    assert load_preference_dataset(TINY).table.num_queries == 40  # the installed dataset is untouched
+
+
 def test_two_builds_are_identical(tmp_path, monkeypatch):
     entries = []
     for name in ("a", "b"):
