@@ -104,6 +104,9 @@ def main(argv=None) -> None:
     for name, seconds in med.items():
         runs = ", ".join(f"{t:.3f}" for t in times[name])
         print(f"{name:<8} {seconds:8.3f} s  {steps / seconds:10.0f} steps/s  (runs: {runs})")
+    episodes = 2 * args.episodes
+    print(f"recording cost per step: {(med['collect'] - med['raw']) / steps * 1e6:.2f} us")
+    print(f"storage + labelling cost per episode: {(med['build'] - med['collect']) / episodes * 1e3:.2f} ms")
     print(f"collector overhead (collect / raw - 1): {med['collect'] / med['raw'] - 1:+.1%}")
     print(f"build overhead (build / raw - 1): {med['build'] / med['raw'] - 1:+.1%}  (goal <= +15%)")
     print(f"build / raw ratio: {med['build'] / med['raw']:.3f}")

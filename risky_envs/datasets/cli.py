@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import time
 from pathlib import Path
 
 
@@ -28,7 +29,9 @@ def _build(args) -> int:
     from risky_envs.datasets.build import build
 
     for dataset_id in args.dataset_ids:
-        print(build(dataset_id, progress=not args.quiet))
+        start = time.perf_counter()
+        path = build(dataset_id, progress=not args.quiet)
+        print(f"{path}  ({time.perf_counter() - start:.1f} s)")
     return 0
 
 

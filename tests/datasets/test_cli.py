@@ -21,7 +21,7 @@ def test_build_list_info_export_checksum(capsys, minari_root, tmp_path):
     code, out, _ = run(capsys, "list")
     assert code == 0 and TINY in out and "installed" not in out
     code, out, _ = run(capsys, "build", TINY, "--quiet")
-    assert code == 0 and out.strip() == str(minari_root.resolve() / TINY)
+    assert code == 0 and out.startswith(str(minari_root.resolve() / TINY) + "  (")
     code, out, _ = run(capsys, "list")
     assert f"{TINY}" in out and "installed" in out
     code, out, _ = run(capsys, "info", TINY)
