@@ -1,6 +1,7 @@
 """Dataset build throughput against raw env stepping with the same behaviour policies.
 
-Three timings per repeat, interleaved so machine load hits them alike (median of the repeats reported):
+Three timings per repeat, interleaved so machine load hits them alike. The figures use the best (least
+disturbed) of the repeats, as ``timeit`` does; all runs are printed too.
 
 - raw:     ``policy.predict`` + ``env.step`` over the episodes, nothing recorded;
 - collect: the builder's ``run_episode`` (records every step, stacks the arrays);
@@ -20,7 +21,6 @@ import argparse
 import dataclasses
 import json
 import os
-import statistics
 import sys
 import tempfile
 import time
@@ -99,17 +99,17 @@ def main(argv=None) -> None:
         times["raw"].append(timed(raw_steps, recipe))
         times["collect"].append(timed(collect_steps, recipe))
         times["build"].append(timed(full_build, recipe, r))
-    med = {k: statistics.median(v) for k, v in times.items()}
+    best = {k: min(v) for k, v in times.items()}
     print(f"env {args.env_id} {args.kwargs}: {2 * args.episodes} episodes, {steps} steps, {args.queries} queries")
-    for name, seconds in med.items():
+    for name, seconds in best.items():
         runs = ", ".join(f"{t:.3f}" for t in times[name])
         print(f"{name:<8} {seconds:8.3f} s  {steps / seconds:10.0f} steps/s  (runs: {runs})")
     episodes = 2 * args.episodes
-    print(f"recording cost per step: {(med['collect'] - med['raw']) / steps * 1e6:.2f} us")
-    print(f"storage + labelling cost per episode: {(med['build'] - med['collect']) / episodes * 1e3:.2f} ms")
-    print(f"collector overhead (collect / raw - 1): {med['collect'] / med['raw'] - 1:+.1%}")
-    print(f"build overhead (build / raw - 1): {med['build'] / med['raw'] - 1:+.1%}  (goal <= +15%)")
-    print(f"build / raw ratio: {med['build'] / med['raw']:.3f}")
+    print(f"recording cost per step: {(best['collect'] - best['raw']) / steps * 1e6:.2f} us")
+    print(f"storage + labelling cost per episode: {(best['build'] - best['collect']) / episodes * 1e3:.2f} ms")
+    print(f"collector overhead (collect / raw - 1): {best['collect'] / best['raw'] - 1:+.1%}")
+    print(f"build overhead (build / raw - 1): {best['build'] / best['raw'] - 1:+.1%}  (goal <= +15%)")
+    print(f"build / raw ratio: {best['build'] / best['raw']:.3f}")
 
 
 if __name__ == "__main__":

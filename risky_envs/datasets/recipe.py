@@ -202,11 +202,17 @@ def _make_oracle(a: AnnotatorSpec, where: str) -> Oracle:
 
 
 def recipes_dir() -> Path:
-    """Folder of the recipe files: ``$RISKY_ENVS_RECIPES`` or the repository's ``datasets/`` folder."""
+    """Folder of the recipes and the pinned manifest.
+
+    ``$RISKY_ENVS_RECIPES`` if set; else the source tree's ``datasets/`` folder (editable installs); else a copy
+    shipped inside the package as ``risky_envs/_datasets`` (wheels).
+    """
     env = os.environ.get(RECIPES_ENV_VAR)
     if env:
         return Path(env)
-    return Path(__file__).resolve().parents[2] / "datasets"
+    package = Path(__file__).resolve().parents[1]
+    source_tree = package.parent / "datasets"
+    return source_tree if (source_tree / "recipes").is_dir() else package / "_datasets"
 
 
 def recipe_path(dataset_id: str, root: Path | None = None) -> Path:
