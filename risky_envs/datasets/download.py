@@ -144,7 +144,11 @@ def _get(url: str, target: Path, size: int | None, progress: bool) -> None:
         with urllib.request.urlopen(url, timeout=60) as response, open(target, "wb") as out:
             bar = tqdm(total=size, unit="B", unit_scale=True, desc=target.name, disable=not progress)
             with bar:
+                written = 0
                 while block := response.read(1 << 20):
+                    written += len(block)
+                    if size is not None and written > size:  # a mirror cannot fill the disk
+                        raise DownloadError(f"{url}: more than the pinned {size} bytes")
                     out.write(block)
                     bar.update(len(block))
     except urllib.error.URLError as err:

@@ -65,6 +65,14 @@ def test_truncated_file_fails_and_installs_nothing(published):
     assert_nothing_installed(published["root"])
 
 
+def test_oversized_file_is_cut_off(published):
+    table = published["mirror"] / TINY / "data" / "preferences.csv"
+    table.write_bytes(table.read_bytes() * 2)
+    with pytest.raises(DownloadError, match="more than the pinned"):
+        download(TINY, published["url"], manifest_path=published["pinned"])
+    assert_nothing_installed(published["root"])
+
+
 def test_missing_file_on_the_mirror_fails(published):
     (published["mirror"] / TINY / "data" / "metadata.json").unlink()
     with pytest.raises(DownloadError, match="404"):
