@@ -11,6 +11,8 @@ import sys
 import time
 from pathlib import Path
 
+import gymnasium as gym
+
 
 def _list(args) -> int:
     from risky_envs.datasets import install, manifest
@@ -88,7 +90,7 @@ def _guarded(verb):
     def run(args) -> int:
         try:
             return verb(args)
-        except (ValueError, FileNotFoundError, FileExistsError, RuntimeError) as err:
+        except (ValueError, OSError, ImportError, RuntimeError, gym.error.Error) as err:
             print(f"error: {err}", file=sys.stderr)
             return 1
 
