@@ -52,6 +52,12 @@ def test_risky_beats_averse_at_the_paper_rate_in_either_position():
     assert not within_binomial(int(sum(first)), n, 0.5)  # the test can tell 0.6 from a fair coin
 
 
+def test_soft_policy_labels_are_the_probability_itself():
+    oracle, rng = PolicyPreferenceOracle(0.6, soft=True), np.random.default_rng(0)
+    risky, averse = seg([0.0], policy="risky"), seg([0.0], policy="risk_averse")
+    assert oracle.label(risky, averse, rng) == 0.6 and oracle.label(averse, risky, rng) == pytest.approx(0.4)
+
+
 def test_same_policy_pairs_are_ties():
     oracle, rng = PolicyPreferenceOracle(0.6), np.random.default_rng(1)
     for policy in ("risky", "risk_averse"):
