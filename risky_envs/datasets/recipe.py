@@ -98,15 +98,16 @@ class Recipe:
     description: str = ""
     """Free text stored in the Minari metadata."""
 
+    def __post_init__(self):
+        _check_recipe(self)
+
     def to_dict(self) -> dict:
         """JSON-plain form; ``Recipe.from_dict(r.to_dict()) == r``."""
         return json.loads(json.dumps(dataclasses.asdict(self)))
 
     @classmethod
     def from_dict(cls, data: Any) -> Recipe:
-        recipe = _build(cls, data, "recipe")
-        _check_recipe(recipe)
-        return recipe
+        return _build(cls, data, "recipe")
 
     def make_crowd(self) -> Crowd:
         """The annotators as a :class:`~risky_envs.oracles.Crowd` (validated oracle arguments)."""
@@ -166,17 +167,26 @@ def _check_recipe(r: Recipe) -> None:
     _check_type("seed", r.seed, int, "an integer >= 0")
     if r.seed < 0:
         raise RecipeError(f"seed: expected an integer >= 0, got {r.seed!r}")
-    if not r.policies or not all(isinstance(p, str) for p in r.policies) or len(set(r.policies)) != len(r.policies):
+    policies = r.policies
+    if not isinstance(policies, tuple) or not policies or not all(isinstance(p, str) for p in policies):
+        raise RecipeError(f"policies: expected a non-empty tuple of variant names, got {policies!r}")
+    if len(set(policies)) != len(policies):
         raise RecipeError(f"policies: expected distinct variant names, got {list(r.policies)!r}")
     _check_type("description", r.description, str, "a string")
+    if not isinstance(r.annotators, tuple) or not r.annotators:
+        raise RecipeError("annotators: expected a non-empty tuple of AnnotatorSpec")
     for i, a in enumerate(r.annotators):
         where = f"annotators[{i}]"
+        _check_type(where, a, AnnotatorSpec, "an AnnotatorSpec")
         _check_type(f"{where}.name", a.name, str, "a string")
         _check_type(f"{where}.weight", a.weight, (int, float), "a number >= 0")
         if not math.isfinite(a.weight) or a.weight < 0:
             raise RecipeError(f"{where}.weight: expected a number >= 0, got {a.weight!r}")
         if a.teacher.preset not in PRESETS:
             raise RecipeError(f"{where}.teacher.preset: expected one of {list(PRESETS)}, got {a.teacher.preset!r}")
+        _check_type(f"{where}.teacher.return_scale", a.teacher.return_scale, (int, float), "a number >= 0")
+        if not math.isfinite(a.teacher.return_scale) or a.teacher.return_scale < 0:
+            raise RecipeError(f"{where}.teacher.return_scale: expected a number >= 0, got {a.teacher.return_scale!r}")
         _make_oracle(a, where)
     if sum(a.weight for a in r.annotators) <= 0:
         raise RecipeError("annotators: the weights must not all be zero")

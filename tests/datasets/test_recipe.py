@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import dataclasses
 import json
 from pathlib import Path
 
@@ -51,6 +52,14 @@ def test_paper_sized_recipes_use_the_paper_segment_lengths_and_rules():
             assert [a.oracle.kind for a in recipe.annotators] == [kind]
 
 
+def test_direct_construction_is_validated_too():
+    recipe = Recipe.from_dict(GOOD)
+    with pytest.raises(RecipeError, match="num_queries"):
+        dataclasses.replace(recipe, num_queries=0)
+    with pytest.raises(RecipeError, match="policies"):
+        dataclasses.replace(recipe, policies=["risky"])
+
+
 def test_round_trip_through_json():
     recipe = Recipe.from_dict(GOOD)
     assert Recipe.from_dict(json.loads(json.dumps(recipe.to_dict()))) == recipe
@@ -69,6 +78,7 @@ def test_round_trip_through_json():
         (with_change("annotators.0.teacher", {"preset": "sloppy"}), r"annotators\[0\].teacher.preset"),
         (with_change("annotators.0.teacher", {"preset": "mistake", "eps": 1}), r"teacher: unknown field 'eps'"),
         (with_change("annotators.0.weight", -1.0), r"annotators\[0\].weight"),
+        (with_change("annotators.0.teacher", {"return_scale": "big"}), r"teacher.return_scale"),
         (with_change("episodes_per_policy", 0), "episodes_per_policy"),
         (with_change("segment_length", 2.5), "segment_length"),
         (with_change("num_queries", True), "num_queries"),
