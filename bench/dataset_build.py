@@ -5,7 +5,7 @@ disturbed) of the repeats, as ``timeit`` does; all runs are printed too.
 
 - raw:     ``policy.predict`` + ``env.step`` over the episodes, nothing recorded;
 - collect: the builder's ``run_episode`` (records every step, stacks the arrays);
-- build:   the whole ``risky_envs.datasets.build`` (collect + segment pairs + labels + Minari HDF5 write +
+- build:   the whole ``risky_envs.datasets.builder`` (collect + segment pairs + labels + Minari HDF5 write +
            metadata + atomic install) into a temporary datasets root.
 
 Goal: collector overhead ``collect / raw - 1`` and ``build / raw - 1`` at most 15%. The last line is the ratio
@@ -28,7 +28,7 @@ import time
 import gymnasium as gym
 
 import risky_envs  # noqa: F401  (registers the envs)
-from risky_envs.datasets.build import build, derive_seed
+from risky_envs.datasets.builder import build, derive_seed
 from risky_envs.datasets.collect import run_episode
 from risky_envs.datasets.recipe import AnnotatorSpec, OracleSpec, Recipe
 from risky_envs.policies import make_policy

@@ -16,7 +16,7 @@ import gymnasium as gym
 
 def _list(args) -> int:
     from risky_envs.datasets import install, manifest
-    from risky_envs.datasets.download import pinned_manifest_path
+    from risky_envs.datasets.downloader import pinned_manifest_path
     from risky_envs.datasets.recipe import list_recipes
 
     pinned = manifest.read_manifest(pinned_manifest_path())["datasets"]
@@ -28,7 +28,7 @@ def _list(args) -> int:
 
 
 def _build(args) -> int:
-    from risky_envs.datasets.build import build
+    from risky_envs.datasets.builder import build
 
     for dataset_id in args.dataset_ids:
         start = time.perf_counter()
@@ -38,7 +38,7 @@ def _build(args) -> int:
 
 
 def _download(args) -> int:
-    from risky_envs.datasets.download import download
+    from risky_envs.datasets.downloader import download
 
     path = download(
         args.dataset_id,
@@ -72,7 +72,7 @@ def _export(args) -> int:
 
 def _checksum(args) -> int:
     from risky_envs.datasets import install, manifest
-    from risky_envs.datasets.download import pinned_manifest_path
+    from risky_envs.datasets.downloader import pinned_manifest_path
 
     path = Path(args.manifest) if args.manifest else pinned_manifest_path()
     for dataset_id in args.dataset_ids:

@@ -34,7 +34,7 @@ def minari_root(tmp_path, monkeypatch) -> Path:
 @pytest.fixture
 def built(minari_root) -> Path:
     """The tiny toy dataset, built into the test's root."""
-    from risky_envs.datasets.build import build
+    from risky_envs.datasets.builder import build
 
     return build(TINY)
 

@@ -15,9 +15,8 @@ import minari
 import numpy as np
 import pytest
 
-from risky_envs.datasets import build as build_module
-from risky_envs.datasets import manifest
-from risky_envs.datasets.build import build
+from risky_envs.datasets import builder, manifest
+from risky_envs.datasets.builder import build
 from risky_envs.datasets.reader import load_preference_dataset
 from risky_envs.datasets.recipe import load_recipe
 
@@ -97,7 +96,7 @@ def test_two_builds_are_identical(tmp_path, monkeypatch):
 
 
 def test_build_matches_the_pinned_fixture_manifest(built):
-    from risky_envs.datasets.download import pinned_manifest_path
+    from risky_envs.datasets.downloader import pinned_manifest_path
 
     pinned = manifest.read_manifest(pinned_manifest_path())["datasets"][TINY]
     if pinned["versions"] != manifest.library_versions():
@@ -131,7 +130,7 @@ def test_failed_build_leaves_nothing_listed_and_the_next_succeeds(minari_root, m
         raise RuntimeError("injected failure")
 
     with monkeypatch.context() as patch:
-        patch.setattr(build_module, "label", broken)
+        patch.setattr(builder, "label", broken)
         with pytest.raises(RuntimeError, match="injected"):
             build(TINY)
     assert minari.list_local_datasets() == {}
@@ -150,7 +149,7 @@ def slow_write(path, prefs):
     time.sleep(float(sys.argv[2]))
     return original(path, prefs)
 table.write_csv = slow_write
-from risky_envs.datasets.build import build
+from risky_envs.datasets.builder import build
 print(build("toy/chain-tiny-v0"))
 """
 
@@ -190,3 +189,28 @@ def test_concurrent_builds_of_one_id(tmp_path, minari_root):
     assert not second_marker.exists()  # the second waited on the lock, found the dataset built, did not rebuild
     assert list(minari.list_local_datasets()) == [TINY]
     load_preference_dataset(TINY)  # the table still matches its sha256
+
+
+class _InfoKeysChange(gym.Env):
+    """Breaks Minari's rule: the reset info lacks a key that the step infos have."""
+
+    observation_space = gym.spaces.Discrete(2)
+    action_space = gym.spaces.Discrete(2)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        return 0, {"cost": 0.0}
+
+    def step(self, action):
+        return 1, 0.0, True, False, {"cost": 0.0, "reward_x": 0.0}
+
+
+def test_info_keys_that_change_between_steps_are_a_clear_error():
+    from risky_envs.datasets.collect import run_episode
+
+    class Zero:
+        def predict(self, observation, state=None, episode_start=None, deterministic=True):
+            return 0, None
+
+    with pytest.raises(ValueError, match=r"info keys at step 1 \['cost', 'reward_x'\] differ from the reset's"):
+        run_episode(_InfoKeysChange(), Zero(), seed=0)

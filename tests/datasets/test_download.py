@@ -9,8 +9,8 @@ import minari
 import pytest
 
 from risky_envs.datasets import manifest
-from risky_envs.datasets.build import build
-from risky_envs.datasets.download import DownloadError, download
+from risky_envs.datasets.builder import build
+from risky_envs.datasets.downloader import DownloadError, download
 from risky_envs.datasets.reader import load_preference_dataset
 
 TINY = "toy/chain-tiny-v0"

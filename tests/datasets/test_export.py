@@ -8,7 +8,7 @@ import pickle
 import gymnasium as gym
 import numpy as np
 
-from risky_envs.datasets.build import build
+from risky_envs.datasets.builder import build
 from risky_envs.datasets.export import export_uni_rlhf, uni_rlhf_labels
 from risky_envs.datasets.flatten import flatten_steps
 from risky_envs.datasets.reader import load_preference_dataset

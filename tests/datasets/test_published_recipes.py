@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from risky_envs.datasets import manifest
-from risky_envs.datasets.build import build
+from risky_envs.datasets.builder import build
 from risky_envs.datasets.recipe import load_recipe
 from risky_envs.datasets.summary import summarize
 

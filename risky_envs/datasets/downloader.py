@@ -76,7 +76,7 @@ def download(
         if not build_if_missing:
             raise
         warnings.warn(f"download of {dataset_id} failed ({err}); building it from its recipe", stacklevel=2)
-        from risky_envs.datasets.build import build
+        from risky_envs.datasets.builder import build
 
         return build(dataset_id, progress=progress)
 
