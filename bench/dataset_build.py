@@ -1,7 +1,8 @@
 """Dataset build throughput against raw env stepping with the same behaviour policies.
 
 Three timings per repeat, interleaved so machine load hits them alike. The figures use the best (least
-disturbed) of the repeats, as ``timeit`` does; all runs are printed too.
+disturbed) of the repeats, as ``timeit`` does, by wall clock and by this process's CPU time (steadier when
+other jobs share the cores); all runs are printed too.
 
 - raw:     ``policy.predict`` + ``env.step`` over the episodes, nothing recorded;
 - collect: the builder's ``run_episode`` (records every step, stacks the arrays);
@@ -9,7 +10,7 @@ disturbed) of the repeats, as ``timeit`` does; all runs are printed too.
            metadata + atomic install) into a temporary datasets root.
 
 Goal: collector overhead ``collect / raw - 1`` and ``build / raw - 1`` at most 15%. The last line is the ratio
-``build / raw``.
+``build / raw`` of CPU times.
 
     python bench/dataset_build.py --env-id RiskyGridworld-v0 --kwargs '{"layout": 1}' --episodes 100
     PYTHONPATH=tests/datasets python bench/dataset_build.py --env-id toy_chain:RiskyToyChain-v0  # no real env
@@ -69,10 +70,11 @@ def full_build(recipe: Recipe, repeat: int) -> None:
         build(dataclasses.replace(recipe, dataset_id=f"bench/build{repeat}-v0"))
 
 
-def timed(fn, *args) -> float:
-    start = time.perf_counter()
+def timed(fn, *args) -> tuple[float, float]:
+    """(wall seconds, CPU seconds of this process) of one call."""
+    wall, cpu = time.perf_counter(), time.process_time()
     fn(*args)
-    return time.perf_counter() - start
+    return time.perf_counter() - wall, time.process_time() - cpu
 
 
 def main(argv=None) -> None:
@@ -94,22 +96,23 @@ def main(argv=None) -> None:
         annotators=(AnnotatorSpec("paper", OracleSpec("policy_preference", {"p_risky": 0.6})),),
     )
     steps = raw_steps(recipe)  # warm-up (imports, JIT-free but caches) and the step count
-    times: dict[str, list[float]] = {"raw": [], "collect": [], "build": []}
+    runs: dict[str, list[tuple[float, float]]] = {"raw": [], "collect": [], "build": []}
     for r in range(args.repeats):
-        times["raw"].append(timed(raw_steps, recipe))
-        times["collect"].append(timed(collect_steps, recipe))
-        times["build"].append(timed(full_build, recipe, r))
-    best = {k: min(v) for k, v in times.items()}
-    print(f"env {args.env_id} {args.kwargs}: {2 * args.episodes} episodes, {steps} steps, {args.queries} queries")
-    for name, seconds in best.items():
-        runs = ", ".join(f"{t:.3f}" for t in times[name])
-        print(f"{name:<8} {seconds:8.3f} s  {steps / seconds:10.0f} steps/s  (runs: {runs})")
+        runs["raw"].append(timed(raw_steps, recipe))
+        runs["collect"].append(timed(collect_steps, recipe))
+        runs["build"].append(timed(full_build, recipe, r))
     episodes = 2 * args.episodes
-    print(f"recording cost per step: {(best['collect'] - best['raw']) / steps * 1e6:.2f} us")
-    print(f"storage + labelling cost per episode: {(best['build'] - best['collect']) / episodes * 1e3:.2f} ms")
-    print(f"collector overhead (collect / raw - 1): {best['collect'] / best['raw'] - 1:+.1%}")
-    print(f"build overhead (build / raw - 1): {best['build'] / best['raw'] - 1:+.1%}  (goal <= +15%)")
-    print(f"build / raw ratio: {best['build'] / best['raw']:.3f}")
+    print(f"env {args.env_id} {args.kwargs}: {episodes} episodes, {steps} steps, {args.queries} queries")
+    for clock, k in (("wall", 0), ("CPU", 1)):
+        best = {name: min(t[k] for t in ts) for name, ts in runs.items()}
+        for name, seconds in best.items():
+            all_runs = ", ".join(f"{t[k]:.3f}" for t in runs[name])
+            print(f"{clock:<4} {name:<8} {seconds:8.3f} s  {steps / seconds:10.0f} steps/s  (runs: {all_runs})")
+        print(f"{clock:<4} recording cost per step: {(best['collect'] - best['raw']) / steps * 1e6:.2f} us")
+        print(f"{clock:<4} storage + labels per episode: {(best['build'] - best['collect']) / episodes * 1e3:.2f} ms")
+        print(f"{clock:<4} collector overhead (collect / raw - 1): {best['collect'] / best['raw'] - 1:+.1%}")
+        print(f"{clock:<4} build overhead (build / raw - 1): {best['build'] / best['raw'] - 1:+.1%}  (goal <= +15%)")
+    print(f"build / raw ratio (CPU time, best of {args.repeats}): {best['build'] / best['raw']:.3f}")
 
 
 if __name__ == "__main__":
