@@ -73,6 +73,10 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--layout", type=int, choices=(1, 2, 3), default=1, help="Gridworld layout (default: 1)")
     demo.add_argument("--seed", type=int, default=0, help="episode seed (default: 0)")
     demo.set_defaults(func=_demo)
+
+    from risky_envs.datasets.cli import add_parser as add_datasets_parser
+
+    add_datasets_parser(sub)
     return parser
 
 
