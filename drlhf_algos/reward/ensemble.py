@@ -1,0 +1,119 @@
+"""E-RLHF: an ensemble of Bradley-Terry reward models evaluated as one batched computation.
+
+The members' parameters are stacked along a leading member axis (``torch.func.stack_module_state``) and the
+network runs once under ``torch.func.vmap`` over that axis, instead of a Python loop per member. Each member
+trains on its own mini-batch stream (independent samplers), from its own initialisation. The model's per-step
+``mean`` is the E-RLHF reward ``mu + k * sigma`` (``k = std_coefficient``; k < 0 is pessimistic), and ``std`` is
+``sigma``, the members' standard deviation (unbiased, over ``num_members``).
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+from typing import ClassVar
+
+import numpy as np
+import torch
+from torch import nn
+from torch.func import functional_call, stack_module_state, vmap
+from torch.nn.attention import SDPBackend, sdpa_kernel
+
+from drlhf_algos.preferences import PairSampler, PreferenceData, gather_windows
+from drlhf_algos.reward._training import child_seeds, run_steps
+from drlhf_algos.reward.bradley_terry import BradleyTerryConfig, bradley_terry_loss
+from drlhf_algos.reward.models import RewardModel, segment_returns
+from drlhf_algos.reward.networks import build_network
+
+__all__ = ["EnsembleConfig", "EnsembleRewardModel", "fit_ensemble"]
+
+
+@dataclasses.dataclass(frozen=True)
+class EnsembleConfig:
+    """Ensemble of Bradley-Terry reward models (E-RLHF)."""
+
+    member: BradleyTerryConfig = BradleyTerryConfig()
+    """Network and optimisation of every member."""
+    num_members: int = 5
+    """Ensemble size."""
+    std_coefficient: float = 0.0
+    """k in the reward mean + k * std."""
+
+    QUICK: ClassVar[EnsembleConfig]
+    PAPER: ClassVar[EnsembleConfig]
+
+    @property
+    def network(self):
+        return self.member.network
+
+
+EnsembleConfig.QUICK = EnsembleConfig(member=BradleyTerryConfig.QUICK)
+EnsembleConfig.PAPER = EnsembleConfig(member=BradleyTerryConfig.PAPER)
+
+
+class EnsembleRewardModel(RewardModel):
+    """``num_members`` point reward networks with stacked parameters."""
+
+    def __init__(self, config: EnsembleConfig, obs_dim: int, act_dim: int, context_length: int | None):
+        super().__init__(config, obs_dim, act_dim, context_length)
+        members = [build_network(config.member.network, obs_dim, act_dim, 1) for _ in range(config.num_members)]
+        params, buffers = stack_module_state(members)
+        self.stacked = nn.ParameterDict({k.replace(".", "__"): nn.Parameter(v) for k, v in params.items()})
+        for key, value in buffers.items():
+            self.register_buffer("buf__" + key.replace(".", "__"), value)
+        self.__dict__["_template"] = copy.deepcopy(members[0]).to("meta")  # stateless, not a submodule
+
+    def train(self, mode: bool = True):
+        self._template.train(mode)
+        return super().train(mode)
+
+    def _state(self):
+        params = {k.replace("__", "."): v for k, v in self.stacked.items()}
+        buffers = {k[5:].replace("__", "."): v for k, v in self.named_buffers() if k.startswith("buf__")}
+        return params, buffers
+
+    def member_rewards(self, observations: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        """(E, B, T) per-member rewards; inputs (B, T, ·) shared by all members or (E, B, T, ·) one per member."""
+        params, buffers = self._state()
+        data_dim = 0 if observations.dim() == 4 else None
+
+        def one(p, b, obs, act):
+            return functional_call(self._template, (p, b), (obs, act)).squeeze(-1)
+
+        # The math attention kernel is made of batched ops; the fused CPU kernel has no vmap rule and would fall
+        # back to a per-member loop.
+        with sdpa_kernel(SDPBackend.MATH):
+            return vmap(one, in_dims=(0, 0, data_dim, data_dim), randomness="different")(
+                params, buffers, observations, actions
+            )
+
+    def predict(self, observations, actions):
+        rewards = self.member_rewards(observations, actions)
+        std = rewards.std(0) if rewards.shape[0] > 1 else torch.zeros_like(rewards[0])
+        return rewards.mean(0) + self.config.std_coefficient * std, std
+
+
+def fit_ensemble(data: PreferenceData, config: EnsembleConfig = EnsembleConfig.QUICK, seed: int = 0):
+    """Fit all members at once; member e draws batches from its own seeded sampler."""
+    torch.manual_seed(seed)
+    model = EnsembleRewardModel(config, data.obs_dim, data.act_dim, data.segment_length)
+    member = config.member
+    samplers = [PairSampler(data, member.batch_size, s) for s in child_seeds(seed, config.num_members)]
+    t = data.segment_length
+
+    def loss_fn(_step):
+        rows = np.stack([s.sample_rows() for s in samplers])  # (E, B)
+        episodes = np.concatenate([data.pair_episodes[rows, 0], data.pair_episodes[rows, 1]], axis=1)  # (E, 2B)
+        starts = np.concatenate([data.pair_starts[rows, 0], data.pair_starts[rows, 1]], axis=1)
+        seg = gather_windows(data, episodes.reshape(-1), starts.reshape(-1), t)
+        shape = (config.num_members, episodes.shape[1], t)
+        rewards = model.member_rewards(seg.observations.reshape(*shape, -1), seg.actions.reshape(*shape, -1))
+        returns = segment_returns(rewards, seg.mask.reshape(shape), member.discount)  # (E, 2B)
+        labels = torch.from_numpy(data.labels[rows].astype(np.float32))
+        half = rows.shape[1]
+        # Sum over members of each member's mean loss: members are independent, so each gets its own gradient.
+        return bradley_terry_loss(returns[:, :half], returns[:, half:], labels) * config.num_members
+
+    model.train()
+    model.losses = run_steps(model.parameters(), loss_fn, member.steps, member.learning_rate, member.weight_decay)
+    return model.eval()

@@ -1,0 +1,160 @@
+"""The MAP update of Eq. 8: Bradley-Terry strengths under a per-item Beta prior, over plain numpy arrays.
+
+Items have strengths ``s_i = exp(r_i)``. Comparison ``c`` says ``winners[c]`` beat ``losers[c]`` with weight
+``weights[c]`` (a soft label ``p`` of a pair ``(i, j)`` is two comparisons: ``i`` beats ``j`` with weight ``p`` and
+``j`` beats ``i`` with weight ``1 - p``, so a tie counts ½ to each side; see :func:`comparisons_from_labels`).
+Item ``i`` carries a ``Beta(alpha_i, beta_i)`` prior on ``phi_i = s_i / (1 + s_i)``, its probability of beating a
+player of strength 1: the prior acts as ``alpha_i`` fictitious wins and ``beta_i`` fictitious losses against such a
+player. The update (Eq. 8, Appendix A Eq. 22) is
+
+    s_i' = [alpha_i/(s_i+1) + sum_j w_ij s_j/(s_i+s_j)] / [beta_i/(s_i+1) + sum_j w_ji/(s_i+s_j)].
+
+With ``alpha = beta = 1`` it is Newman (2023) Eq. 26, i.e. D-RLHF-Uniform.
+
+Log-space form used here (every term is a bounded sigmoid, so no strength is ever exponentiated)::
+
+    r_i' = r_i + log[alpha_i sig(-r_i) + sum_c:win(i) w_c sig(r_l - r_w)]
+               - log[beta_i  sig( r_i) + sum_c:loss(i) w_c sig(r_l - r_w)]
+
+One sigmoid per comparison and two ``np.bincount`` sums per iteration; all items update at once (Jacobi). The
+posterior of Eq. 19 is strictly concave in ``r`` when every ``alpha_i, beta_i > 0``, so the maximiser exists and is
+unique for any comparison graph, disconnected or not, and a never-compared item goes to ``log(alpha_i / beta_i)``.
+No geometric-mean normalisation is applied: the prior already fixes the scale (the strength-1 reference player), and
+renormalising would move the iterate off the MAP.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+__all__ = ["MapResult", "comparisons_from_labels", "log_posterior", "map_log_strengths"]
+
+
+class MapResult(NamedTuple):
+    """Outcome of :func:`map_log_strengths`."""
+
+    log_strengths: np.ndarray  # (num_items,) r_i = log s_i
+    iterations: int  # iterations run
+    converged: bool  # max |r' - r| fell below tol
+    max_change: float  # max |r' - r| at the last iteration
+
+
+def _log_sigmoid(x: np.ndarray) -> np.ndarray:
+    return -np.logaddexp(0.0, -x)
+
+
+def _sigmoid(x: np.ndarray) -> np.ndarray:
+    return np.exp(_log_sigmoid(x))
+
+
+def comparisons_from_labels(
+    items_1: np.ndarray, items_2: np.ndarray, labels: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Turn soft-labelled pairs into weighted (winner, loser) comparisons.
+
+    ``labels[k]`` is the probability that ``items_1[k]`` is preferred. Returns ``winners, losers, weights`` of length
+    ``2 K``: ``(items_1, items_2, labels)`` followed by ``(items_2, items_1, 1 - labels)``. Zero weights are kept (they
+    contribute nothing).
+    """
+    items_1, items_2 = np.asarray(items_1, dtype=np.int64), np.asarray(items_2, dtype=np.int64)
+    labels = np.asarray(labels, dtype=np.float64)
+    if not (items_1.shape == items_2.shape == labels.shape and labels.ndim == 1):
+        raise ValueError(
+            f"items_1, items_2, labels must be 1-D of one length, got {items_1.shape}, {items_2.shape}, {labels.shape}"
+        )
+    if not np.all(np.isfinite(labels)) or np.any((labels < 0) | (labels > 1)):
+        raise ValueError("labels must be finite and in [0, 1]")
+    winners = np.concatenate([items_1, items_2])
+    losers = np.concatenate([items_2, items_1])
+    return winners, losers, np.concatenate([labels, 1.0 - labels])
+
+
+def _validate(winners, losers, weights, alpha, beta, num_items):
+    winners, losers = np.asarray(winners), np.asarray(losers)
+    weights = np.asarray(weights, dtype=np.float64)
+    if not (winners.ndim == losers.ndim == weights.ndim == 1 and winners.shape == losers.shape == weights.shape):
+        raise ValueError(
+            f"winners, losers, weights must be 1-D of one length, got {winners.shape}, {losers.shape}, {weights.shape}"
+        )
+    for name, idx in (("winners", winners), ("losers", losers)):
+        if idx.size and not np.issubdtype(idx.dtype, np.integer):
+            raise ValueError(f"{name} must hold integer item indices, got dtype {idx.dtype}")
+        if idx.size and (idx.min() < 0 or idx.max() >= num_items):
+            raise ValueError(f"{name} holds item indices outside [0, {num_items})")
+    if not np.all(np.isfinite(weights)) or np.any(weights < 0):
+        raise ValueError("weights must be finite and >= 0")
+    if np.any(winners == losers):
+        raise ValueError(f"winners and losers coincide at comparison {int(np.argmax(winners == losers))}")
+    out = []
+    for name, value in (("alpha", alpha), ("beta", beta)):
+        arr = np.broadcast_to(np.asarray(value, dtype=np.float64), (num_items,))
+        if not np.all(np.isfinite(arr)) or np.any(arr <= 0):
+            raise ValueError(f"{name} must be finite and > 0 for every item")
+        out.append(arr)
+    return winners.astype(np.int64), losers.astype(np.int64), weights, out[0], out[1]
+
+
+def log_posterior(log_strengths, winners, losers, weights, alpha, beta) -> float:
+    """Eq. 19 without its constant ``-sum log B(alpha_i, beta_i)``, evaluated in log space.
+
+    ``sum_c w_c (r_w - log(s_w + s_l)) + sum_i (alpha_i r_i - (alpha_i + beta_i) log(1 + s_i))``.
+    """
+    r = np.asarray(log_strengths, dtype=np.float64)
+    winners, losers, weights, alpha, beta = _validate(winners, losers, weights, alpha, beta, r.shape[0])
+    likelihood = np.sum(weights * _log_sigmoid(r[winners] - r[losers]))
+    prior = np.sum(alpha * r - (alpha + beta) * np.logaddexp(0.0, r))
+    return float(likelihood + prior)
+
+
+def map_log_strengths(
+    winners,
+    losers,
+    weights,
+    alpha,
+    beta,
+    *,
+    num_items: int | None = None,
+    init: np.ndarray | None = None,
+    tol: float = 1e-10,
+    max_iterations: int = 10_000,
+) -> MapResult:
+    """Iterate Eq. 8 from ``init`` (default all zeros) until ``max |r' - r| < tol`` or ``max_iterations``.
+
+    Args:
+        winners, losers: (C,) int item indices of each comparison (``winners[c]`` beat ``losers[c]``).
+        weights: (C,) float >= 0, how often (or how strongly) that outcome was observed.
+        alpha, beta: scalars or (num_items,) floats > 0, the per-item Beta prior parameters.
+        num_items: number of items; default ``len(alpha)`` if an array, else ``1 + max index``.
+        init: (num_items,) starting log-strengths; any finite start converges to the same maximiser (Theorem 4.1).
+        tol: stop when the largest change of a log-strength is below this.
+        max_iterations: stop after this many iterations (``K`` of Algorithm 1); ``tol=0`` runs exactly ``K``.
+
+    Returns:
+        :class:`MapResult` with the log-strengths ``r`` (the MAP segment rewards of Eq. 8).
+    """
+    if num_items is None:
+        sizes = [np.size(a) for a in (alpha, beta) if np.ndim(a) > 0]
+        idx_max = max(int(np.max(winners, initial=-1)), int(np.max(losers, initial=-1)))
+        num_items = sizes[0] if sizes else idx_max + 1
+    winners, losers, weights, alpha, beta = _validate(winners, losers, weights, alpha, beta, num_items)
+    r = np.zeros(num_items) if init is None else np.array(init, dtype=np.float64).reshape(num_items)
+    if not np.all(np.isfinite(r)):
+        raise ValueError("init must be finite")
+    log_alpha, log_beta = np.log(alpha), np.log(beta)
+    change, iteration = np.inf, 0
+    for iteration in range(1, max_iterations + 1):  # noqa: B007 - loop over iterations, not comparisons
+        term = weights * _sigmoid(r[losers] - r[winners])  # w_c s_l / (s_w + s_l), the same for both sides
+        with np.errstate(divide="ignore"):  # an item with no wins (losses) gives log 0 = -inf, absorbed below
+            log_wins = np.log(np.bincount(winners, term, minlength=num_items))
+            log_losses = np.log(np.bincount(losers, term, minlength=num_items))
+        # The prior terms keep both logs finite however large |r| gets (logaddexp never overflows).
+        log_numerator = np.logaddexp(log_alpha + _log_sigmoid(-r), log_wins)
+        log_denominator = np.logaddexp(log_beta + _log_sigmoid(r), log_losses)
+        new_r = r + log_numerator - log_denominator
+        change = float(np.max(np.abs(new_r - r), initial=0.0))
+        r = new_r
+        if change < tol:
+            break
+    return MapResult(r, iteration, bool(change < tol), change)

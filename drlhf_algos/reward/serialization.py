@@ -1,0 +1,79 @@
+"""Save and load reward models as ``torch.save({state_dict, config, ...})``, read back with ``weights_only=True``.
+
+Configs are stored as plain nested dicts tagged with their class name, so loading never unpickles arbitrary
+objects. Writes are atomic (temporary file in the same folder, then ``os.replace``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import tempfile
+
+import torch
+
+from drlhf_algos.reward.beta_prior import BetaPriorConfig, BetaPriorModel
+from drlhf_algos.reward.bradley_terry import BradleyTerryConfig
+from drlhf_algos.reward.distributional import DistributionalConfig
+from drlhf_algos.reward.ensemble import EnsembleConfig, EnsembleRewardModel
+from drlhf_algos.reward.models import GaussianRewardModel, PointRewardModel
+from drlhf_algos.reward.networks import MLPConfig, TransformerConfig
+
+__all__ = ["load_model", "save_model"]
+
+FORMAT_VERSION = 1
+_CONFIGS = {
+    c.__name__: c
+    for c in (BradleyTerryConfig, EnsembleConfig, BetaPriorConfig, DistributionalConfig, MLPConfig, TransformerConfig)
+}
+_MODELS = {m.__name__: m for m in (PointRewardModel, GaussianRewardModel, EnsembleRewardModel, BetaPriorModel)}
+
+
+def _config_to_dict(config) -> dict:
+    out = {"__class__": type(config).__name__}
+    for field in dataclasses.fields(config):
+        value = getattr(config, field.name)
+        out[field.name] = _config_to_dict(value) if dataclasses.is_dataclass(value) else value
+    return out
+
+
+def _config_from_dict(payload: dict):
+    cls = _CONFIGS[payload["__class__"]]
+    kwargs = {k: _config_from_dict(v) if isinstance(v, dict) else v for k, v in payload.items() if k != "__class__"}
+    return cls(**kwargs)
+
+
+def save_model(model, path: str | os.PathLike) -> None:
+    """Write ``model`` (any reward model or the Beta-prior model) to ``path`` atomically."""
+    payload = {
+        "format_version": FORMAT_VERSION,
+        "model_class": type(model).__name__,
+        "config": _config_to_dict(model.config),
+        "obs_dim": model.obs_dim,
+        "act_dim": model.act_dim,
+        "context_length": model.context_length,
+        "state_dict": model.state_dict(),
+    }
+    path = os.fspath(path)
+    fd, tmp = tempfile.mkstemp(dir=os.path.dirname(os.path.abspath(path)), suffix=".pt.tmp")
+    os.close(fd)
+    try:
+        torch.save(payload, tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        os.unlink(tmp)
+        raise
+
+
+def load_model(path: str | os.PathLike):
+    """Rebuild a model written by :func:`save_model` (``torch.load(..., weights_only=True)``), in eval mode."""
+    payload = torch.load(path, weights_only=True)
+    if payload.get("format_version") != FORMAT_VERSION:
+        raise ValueError(f"format_version: {path} has {payload.get('format_version')}, expected {FORMAT_VERSION}")
+    cls = _MODELS.get(payload["model_class"])
+    if cls is None:
+        raise ValueError(f"model_class: unknown model {payload['model_class']!r} in {path}")
+    config = _config_from_dict(payload["config"])
+    model = cls(config, payload["obs_dim"], payload["act_dim"], payload["context_length"])
+    model.load_state_dict(payload["state_dict"])
+    return model.eval()
