@@ -16,7 +16,10 @@ Log-space form used here (every term is a bounded sigmoid, so no strength is eve
     r_i' = r_i + log[alpha_i sig(-r_i) + sum_c:win(i) w_c sig(r_l - r_w)]
                - log[beta_i  sig( r_i) + sum_c:loss(i) w_c sig(r_l - r_w)]
 
-One sigmoid per comparison and two ``np.bincount`` sums per iteration; all items update at once (Jacobi). The
+One sigmoid per comparison and two ``np.bincount`` sums per iteration; all items update at once (Jacobi). Theorem
+4.1's proof covers one-item-at-a-time updates; large simultaneous steps are checked against the posterior and halved
+where they would lower it, and each connected component is moved to its best common shift (the slow mode of plain
+Eq. 8), so that convergence takes tens of iterations. The
 posterior of Eq. 19 is strictly concave in ``r`` when every ``alpha_i, beta_i > 0``, so the maximiser exists and is
 unique for any comparison graph, disconnected or not, and a never-compared item goes to ``log(alpha_i / beta_i)``.
 No geometric-mean normalisation is applied: the prior already fixes the scale (the strength-1 reference player), and
@@ -41,12 +44,14 @@ class MapResult(NamedTuple):
     max_change: float  # max |r' - r| at the last iteration
 
 
+def _log_add_exp(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``log(exp(a) + exp(b))`` for ``a`` finite, ``b`` finite or -inf (faster than ``np.logaddexp``)."""
+    return np.maximum(a, b) + np.log1p(np.exp(-np.abs(a - b)))
+
+
 def _log_sigmoid(x: np.ndarray) -> np.ndarray:
-    return -np.logaddexp(0.0, -x)
-
-
-def _sigmoid(x: np.ndarray) -> np.ndarray:
-    return np.exp(_log_sigmoid(x))
+    """``log(1 / (1 + exp(-x)))`` without overflow."""
+    return np.minimum(x, 0.0) - np.log1p(np.exp(-np.abs(x)))
 
 
 def comparisons_from_labels(
@@ -108,6 +113,79 @@ def log_posterior(log_strengths, winners, losers, weights, alpha, beta) -> float
     return float(likelihood + prior)
 
 
+class _Posterior:
+    """Eq. 19 (up to a constant) and the Eq. 8 log-space step; the comparison pass is shared and shift-invariant."""
+
+    def __init__(self, winners, losers, weights, alpha, beta, num_items):
+        self.winners, self.losers, self.weights, self.num_items = winners, losers, weights, num_items
+        self.alpha, self.beta = alpha, beta
+        self.log_alpha, self.log_beta = np.log(alpha), np.log(beta)
+        self.components = _components(winners, losers, weights, num_items)
+
+    def comparisons(self, r: np.ndarray, likelihood: bool = False) -> tuple[float | None, np.ndarray, np.ndarray]:
+        """Log of each item's summed win / loss terms (the O(C) part; unchanged by shifting r), and optionally the
+        likelihood ``sum_c w_c log sig(r_w - r_l)``."""
+        margin = r[self.winners] - r[self.losers]
+        with np.errstate(over="ignore"):  # exp overflows to inf for a hopeless upset: the term is then exactly 0
+            # P(loser beats winner) = s_l / (s_w + s_l); the same term enters the winner's numerator and the
+            # loser's denominator of Eq. 8.
+            term = self.weights / (1.0 + np.exp(margin))
+        with np.errstate(divide="ignore"):  # an item without wins (losses) gives log 0 = -inf, absorbed below
+            log_wins = np.log(np.bincount(self.winners, term, minlength=self.num_items))
+            log_losses = np.log(np.bincount(self.losers, term, minlength=self.num_items))
+        value = float(np.dot(self.weights, _log_sigmoid(margin))) if likelihood else None
+        return value, log_wins, log_losses
+
+    def prior(self, r: np.ndarray) -> float:
+        return float(np.sum(self.alpha * r - (self.alpha + self.beta) * (r - _log_sigmoid(r))))
+
+    def direction(self, r, log_wins, log_losses) -> np.ndarray:
+        """Eq. 8's log-space step; the prior terms keep both logs finite however large |r| gets."""
+        log_numerator = _log_add_exp(self.log_alpha + _log_sigmoid(-r), log_wins)
+        log_denominator = _log_add_exp(self.log_beta + _log_sigmoid(r), log_losses)
+        return log_numerator - log_denominator
+
+    def best_shift(self, r: np.ndarray, newton_steps: int = 3) -> np.ndarray:
+        """Per connected component, the shift of all its log-strengths that maximises the prior (Newton)."""
+        shift = np.zeros(self.components.max(initial=-1) + 1)
+        for _ in range(newton_steps):
+            p = np.exp(_log_sigmoid(r + shift[self.components]))
+            grad = np.bincount(self.components, self.alpha - (self.alpha + self.beta) * p, minlength=shift.size)
+            curv = np.bincount(self.components, (self.alpha + self.beta) * p * (1 - p), minlength=shift.size)
+            shift += grad / np.maximum(curv, 1e-300)
+        return shift[self.components]
+
+
+def _components(winners, losers, weights, num_items) -> np.ndarray:
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    keep = weights > 0
+    graph = coo_matrix((np.ones(keep.sum()), (winners[keep], losers[keep])), shape=(num_items, num_items))
+    return connected_components(graph, directed=False)[1]
+
+
+_CHECKED_STEP = 0.5  # steps with some |r' - r| above this are checked against the posterior (see _safeguarded_step)
+
+
+def _safeguarded_step(post: _Posterior, r: np.ndarray, direction: np.ndarray):
+    """``r + eta * direction`` with eta halved from 1 until the posterior does not drop.
+
+    ``direction_i = log numerator_i - log denominator_i`` has the sign of the posterior's gradient
+    ``numerator_i - denominator_i``, so it is an ascent direction and a small enough eta always raises the
+    posterior. Theorem 4.1's proof covers one-item-at-a-time updates; updating all items at once can overshoot when
+    steps are large (far from the optimum, e.g. from an extreme start), which is where this check runs.
+    """
+    likelihood, _, _ = post.comparisons(r, likelihood=True)
+    value, eta = likelihood + post.prior(r), 1.0
+    while True:
+        candidate = r + eta * direction
+        likelihood, log_wins, log_losses = post.comparisons(candidate, likelihood=True)
+        if likelihood + post.prior(candidate) >= value - 1e-12 * (abs(value) + 1.0) or eta < 1e-6:
+            return candidate, log_wins, log_losses
+        eta *= 0.5
+
+
 def map_log_strengths(
     winners,
     losers,
@@ -142,19 +220,25 @@ def map_log_strengths(
     r = np.zeros(num_items) if init is None else np.array(init, dtype=np.float64).reshape(num_items)
     if not np.all(np.isfinite(r)):
         raise ValueError("init must be finite")
-    log_alpha, log_beta = np.log(alpha), np.log(beta)
+    post = _Posterior(winners, losers, weights, alpha, beta, num_items)
+    _, log_wins, log_losses = post.comparisons(r)
     change, iteration = np.inf, 0
-    for iteration in range(1, max_iterations + 1):  # noqa: B007 - loop over iterations, not comparisons
-        term = weights * _sigmoid(r[losers] - r[winners])  # w_c s_l / (s_w + s_l), the same for both sides
-        with np.errstate(divide="ignore"):  # an item with no wins (losses) gives log 0 = -inf, absorbed below
-            log_wins = np.log(np.bincount(winners, term, minlength=num_items))
-            log_losses = np.log(np.bincount(losers, term, minlength=num_items))
-        # The prior terms keep both logs finite however large |r| gets (logaddexp never overflows).
-        log_numerator = np.logaddexp(log_alpha + _log_sigmoid(-r), log_wins)
-        log_denominator = np.logaddexp(log_beta + _log_sigmoid(r), log_losses)
-        new_r = r + log_numerator - log_denominator
-        change = float(np.max(np.abs(new_r - r), initial=0.0))
-        r = new_r
+    for iteration in range(1, max_iterations + 1):  # noqa: B007 - a loop over iterations, not comparisons
+        direction = post.direction(r, log_wins, log_losses)
+        if np.max(np.abs(direction), initial=0.0) > _CHECKED_STEP:
+            candidate, log_wins, log_losses = _safeguarded_step(post, r, direction)
+        else:
+            candidate = r + direction
+            _, log_wins, log_losses = post.comparisons(candidate)
+        # The likelihood is invariant to shifting a connected component; only the prior pins that shift, which makes
+        # plain Eq. 8 crawl along it. Moving each component to its best shift (O(items); the likelihood and the
+        # comparison sums are unchanged) removes that slow mode; it is the Beta-prior analogue of Newman's
+        # geometric-mean normalisation and is kept only if it raises the posterior.
+        shifted = candidate + post.best_shift(candidate)
+        if post.prior(shifted) > post.prior(candidate):
+            candidate = shifted
+        change = float(np.max(np.abs(candidate - r), initial=0.0))
+        r = candidate
         if change < tol:
             break
     return MapResult(r, iteration, bool(change < tol), change)
