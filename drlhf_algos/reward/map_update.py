@@ -136,8 +136,12 @@ class _Posterior:
         value = float(np.dot(self.weights, _log_sigmoid(margin))) if likelihood else None
         return value, log_wins, log_losses
 
+    def prior_terms(self, r: np.ndarray) -> np.ndarray:
+        """Per-item prior term ``alpha_i r_i - (alpha_i + beta_i) log(1 + s_i)`` of Eq. 19."""
+        return self.alpha * r - (self.alpha + self.beta) * (r - _log_sigmoid(r))
+
     def prior(self, r: np.ndarray) -> float:
-        return float(np.sum(self.alpha * r - (self.alpha + self.beta) * (r - _log_sigmoid(r))))
+        return float(np.sum(self.prior_terms(r)))
 
     def direction(self, r, log_wins, log_losses) -> np.ndarray:
         """Eq. 8's log-space step; the prior terms keep both logs finite however large |r| gets."""
@@ -145,15 +149,21 @@ class _Posterior:
         log_denominator = _log_add_exp(self.log_beta + _log_sigmoid(r), log_losses)
         return log_numerator - log_denominator
 
-    def best_shift(self, r: np.ndarray, newton_steps: int = 3) -> np.ndarray:
-        """Per connected component, the shift of all its log-strengths that maximises the prior (Newton)."""
+    def shifted(self, r: np.ndarray, newton_steps: int = 3) -> np.ndarray:
+        """``r`` with each connected component moved towards the common shift that maximises the prior.
+
+        Newton steps on the concave 1-D prior of each component, clipped to +-1 (a trust region, as saturated
+        sigmoids make plain Newton overshoot), kept per component only where they raise that component's prior.
+        """
         shift = np.zeros(self.components.max(initial=-1) + 1)
         for _ in range(newton_steps):
             p = np.exp(_log_sigmoid(r + shift[self.components]))
             grad = np.bincount(self.components, self.alpha - (self.alpha + self.beta) * p, minlength=shift.size)
             curv = np.bincount(self.components, (self.alpha + self.beta) * p * (1 - p), minlength=shift.size)
-            shift += grad / np.maximum(curv, 1e-300)
-        return shift[self.components]
+            shift += np.clip(grad / np.maximum(curv, 1e-300), -1.0, 1.0)
+        candidate = r + shift[self.components]
+        gain = np.bincount(self.components, self.prior_terms(candidate) - self.prior_terms(r), minlength=shift.size)
+        return np.where(gain[self.components] > 0, candidate, r)
 
 
 def _components(winners, losers, weights, num_items) -> np.ndarray:
@@ -233,10 +243,8 @@ def map_log_strengths(
         # The likelihood is invariant to shifting a connected component; only the prior pins that shift, which makes
         # plain Eq. 8 crawl along it. Moving each component to its best shift (O(items); the likelihood and the
         # comparison sums are unchanged) removes that slow mode; it is the Beta-prior analogue of Newman's
-        # geometric-mean normalisation and is kept only if it raises the posterior.
-        shifted = candidate + post.best_shift(candidate)
-        if post.prior(shifted) > post.prior(candidate):
-            candidate = shifted
+        # geometric-mean normalisation and is kept only where it raises the posterior.
+        candidate = post.shifted(candidate)
         change = float(np.max(np.abs(candidate - r), initial=0.0))
         r = candidate
         if change < tol:

@@ -121,7 +121,7 @@ def test_extreme_strengths_do_not_overflow():
     results = []
     for init in (np.zeros(3), np.array([800.0, -800.0, 1e4])):
         with np.errstate(over="raise", invalid="raise"):
-            result = map_log_strengths(winners, losers, weights, alpha, beta, init=init, max_iterations=3000)
+            result = map_log_strengths(winners, losers, weights, alpha, beta, init=init)
         assert np.all(np.isfinite(result.log_strengths))
         value = log_posterior(result.log_strengths, winners, losers, weights, alpha, beta)
         assert np.isfinite(value) and value >= log_posterior(init, winners, losers, weights, alpha, beta)
