@@ -119,12 +119,14 @@ def _sampled_returns(model: GaussianRewardModel, data: PreferenceData, batch_siz
 def refined_returns(data, alpha, beta, init, config: DistributionalConfig, rng: np.random.Generator) -> np.ndarray:
     """(target_samples, S) refined segment returns r^K from starting returns ``init`` (S,)."""
     pair_items = data.segments.pair_items
-    winners, losers, weights = comparisons_from_labels(pair_items[:, 0], pair_items[:, 1], data.labels)
+    distinct = pair_items[:, 0] != pair_items[:, 1]  # a segment compared with itself carries no information
+    pair_items, labels = pair_items[distinct], data.labels[distinct]
+    winners, losers, weights = comparisons_from_labels(pair_items[:, 0], pair_items[:, 1], labels)
     out = np.empty((config.target_samples, init.shape[0]))
     for s in range(config.target_samples):
         w, a, b = weights, alpha, beta
         if config.posterior_sampling:
-            w = weights * np.tile(rng.exponential(size=data.num_pairs), 2)  # one draw per pair, both sides
+            w = weights * np.tile(rng.exponential(size=labels.size), 2)  # one draw per pair, both sides
             a = np.maximum(rng.gamma(alpha), 1e-12)
             b = np.maximum(rng.gamma(beta), 1e-12)
         out[s] = map_log_strengths(

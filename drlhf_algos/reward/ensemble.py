@@ -82,10 +82,16 @@ class EnsembleRewardModel(RewardModel):
 
         # The math attention kernel is made of batched ops; the fused CPU kernel has no vmap rule and would fall
         # back to a per-member loop.
-        with sdpa_kernel(SDPBackend.MATH):
-            return vmap(one, in_dims=(0, 0, data_dim, data_dim), randomness="different")(
-                params, buffers, observations, actions
-            )
+        # Likewise the encoder's fused inference fast path (eval mode without grad) is switched off for the call.
+        fastpath = torch.backends.mha.get_fastpath_enabled()
+        torch.backends.mha.set_fastpath_enabled(False)
+        try:
+            with sdpa_kernel(SDPBackend.MATH):
+                return vmap(one, in_dims=(0, 0, data_dim, data_dim), randomness="different")(
+                    params, buffers, observations, actions
+                )
+        finally:
+            torch.backends.mha.set_fastpath_enabled(fastpath)
 
     def predict(self, observations, actions):
         rewards = self.member_rewards(observations, actions)
