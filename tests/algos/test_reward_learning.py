@@ -1,0 +1,153 @@
+"""Learning outcomes on synthetic Bradley-Terry data, and the paper's central effect on the learned spread."""
+
+import numpy as np
+import pytest
+import torch
+from scipy.stats import spearmanr
+
+from drlhf_algos.preferences import PreferenceData, gather_segments
+from drlhf_algos.preferences.synthetic import synthetic_preferences, true_segment_returns
+from drlhf_algos.reward import (
+    BetaPriorConfig,
+    BradleyTerryConfig,
+    DistributionalConfig,
+    EnsembleConfig,
+    MLPConfig,
+    fit_bradley_terry,
+    fit_distributional,
+    fit_ensemble,
+    segment_returns,
+)
+from drlhf_algos.reward.distributional import refined_returns
+
+torch.set_num_threads(1)
+MLP = MLPConfig(hidden_dim=64, num_layers=2)
+
+
+@pytest.fixture(scope="module")
+def split():
+    data = synthetic_preferences(num_episodes=40, episode_length=20, segment_length=5, num_pairs=700, seed=0)
+    return data.with_pairs(np.arange(500)), data.with_pairs(np.arange(500, 700))
+
+
+def _mean_returns(model, data):
+    seg = gather_segments(data, np.arange(data.segments.episodes.size))
+    with torch.no_grad():
+        mean, _ = model.predict(seg.observations, seg.actions)
+    return segment_returns(mean, seg.mask).numpy()
+
+
+def _check_learned(model, train, test):
+    """Spearman with the true segment returns >= 0.9; held-out accuracy within 0.06 of the true model's."""
+    seg = train.segments
+    assert (
+        spearmanr(_mean_returns(model, train), true_segment_returns(train, seg.episodes, seg.starts)).statistic >= 0.9
+    )
+    predicted = _mean_returns(model, test)[test.segments.pair_items]
+    true = true_segment_returns(test, test.segments.episodes, test.segments.starts)[test.segments.pair_items]
+    decided = test.labels != 0.5
+    y = test.labels[decided] > 0.5
+    ours = np.mean((predicted[decided, 0] > predicted[decided, 1]) == y)
+    oracle = np.mean((true[decided, 0] > true[decided, 1]) == y)
+    assert ours >= oracle - 0.06, (ours, oracle)
+
+
+def test_bradley_terry_mlp_recovers_the_true_ranking(split):
+    config = BradleyTerryConfig(network=MLP, steps=300, batch_size=32, learning_rate=1e-3)
+    _check_learned(fit_bradley_terry(split[0], config, seed=0), *split)
+
+
+def test_ensemble_recovers_the_true_ranking(split):
+    member = BradleyTerryConfig(network=MLP, steps=300, batch_size=32, learning_rate=1e-3)
+    _check_learned(fit_ensemble(split[0], EnsembleConfig(member=member), seed=0), *split)
+
+
+def test_distributional_model_recovers_the_true_ranking(split):
+    config = DistributionalConfig(
+        network=MLP, prior="uniform", steps=300, batch_size=32, learning_rate=1e-3, refine_every=25
+    )
+    _check_learned(fit_distributional(split[0], config, seed=0), *split)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("method", ["bradley_terry", "distributional"])
+def test_quick_transformer_presets_learn(split, method):
+    if method == "bradley_terry":
+        model = fit_bradley_terry(split[0], BradleyTerryConfig.QUICK, seed=0)
+    else:
+        model = fit_distributional(split[0], DistributionalConfig.QUICK, seed=0)
+    _check_learned(model, *split)
+
+
+def _uncertainty_data(seed=0):
+    """Three groups of 10 one-step-identifiable segments (one-hot observations, length 2, one episode each).
+
+    frequent: compared 40 times each among themselves, consistent soft labels (the true BT probability);
+    rare: compared once each against a frequent one; disagreeing: compared 40 times each against frequent ones with
+    hard labels drawn from the true probability (annotators disagree from one comparison to the next).
+    """
+    rng = np.random.default_rng(seed)
+    n, length = 30, 2
+    true = rng.normal(0.0, 0.5, n)
+    rows, labels = [], []
+    for _ in range(200):
+        i, j = rng.choice(10, 2, replace=False)
+        rows.append((i, j))
+        labels.append(1 / (1 + np.exp(-length * (true[i] - true[j]))))
+    for i in range(10, 20):
+        j = int(rng.integers(10))
+        rows.append((i, j))
+        labels.append(1 / (1 + np.exp(-length * (true[i] - true[j]))))
+    for i in range(20, 30):
+        for j in rng.integers(0, 10, 40):
+            rows.append((i, int(j)))
+            labels.append(float(rng.random() < 1 / (1 + np.exp(-length * (true[i] - true[j])))))
+    m = len(rows)
+    return PreferenceData(
+        observations=np.repeat(np.eye(n, dtype=np.float32), length, axis=0),
+        actions=np.zeros((n * length, 1), np.float32),
+        episode_lengths=np.full(n, length),
+        terminations=np.tile([False, True], n),
+        truncations=np.zeros(n * length, bool),
+        pair_episodes=np.array(rows),
+        pair_starts=np.zeros((m, 2), np.int64),
+        segment_length=length,
+        labels=np.array(labels),
+        annotators=np.zeros(m, np.int64),
+    )
+
+
+def test_refined_returns_spread_more_for_rare_and_disagreeing_segments():
+    data = _uncertainty_data()
+    config = DistributionalConfig(target_samples=200)
+    spread = refined_returns(data, np.ones(30), np.ones(30), np.zeros(30), config, np.random.default_rng(0)).std(0)
+    frequent, rare, disagreeing = spread[:10].mean(), spread[10:20].mean(), spread[20:].mean()
+    assert rare > 1.5 * frequent and disagreeing > 1.1 * frequent
+    deterministic = DistributionalConfig(
+        target_samples=3, posterior_sampling=False, map_tolerance=1e-12, map_iterations=10_000
+    )
+    fixed = refined_returns(data, np.ones(30), np.ones(30), np.zeros(30), deterministic, np.random.default_rng(0))
+    np.testing.assert_allclose(fixed.std(0), 0.0, atol=1e-9)
+
+
+@pytest.mark.parametrize("prior", ["uniform", "beta"])
+def test_learned_reward_distribution_is_wider_for_rare_and_disagreeing_segments(prior):
+    data = _uncertainty_data()
+    net = MLPConfig(hidden_dim=32, num_layers=1)
+    config = DistributionalConfig(
+        network=net,
+        prior=prior,
+        beta_prior=BetaPriorConfig(network=net, steps=300, learning_rate=3e-3),
+        steps=400,
+        batch_size=30,
+        learning_rate=3e-3,
+        refine_every=20,
+    )
+    model = fit_distributional(data, config, seed=0)
+    seg = gather_segments(data, np.arange(30))
+    with torch.no_grad():
+        _, std = model.predict(seg.observations, seg.actions)
+    spread = std.pow(2).sum(1).sqrt().numpy()  # std of the segment return
+    frequent, rare, disagreeing = spread[:10].mean(), spread[10:20].mean(), spread[20:].mean()
+    assert rare > 1.3 * frequent, (frequent, rare)
+    assert disagreeing > 1.1 * frequent, (frequent, disagreeing)
