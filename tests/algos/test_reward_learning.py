@@ -71,12 +71,14 @@ def test_distributional_model_recovers_the_true_ranking(split):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("method", ["bradley_terry", "distributional"])
-def test_quick_transformer_presets_learn(split, method):
+def test_quick_transformer_presets_learn_from_more_pairs(method):
+    data = synthetic_preferences(num_episodes=100, episode_length=20, segment_length=5, num_pairs=2400, seed=1)
+    train, test = data.with_pairs(np.arange(2000)), data.with_pairs(np.arange(2000, 2400))
     if method == "bradley_terry":
-        model = fit_bradley_terry(split[0], BradleyTerryConfig.QUICK, seed=0)
+        model = fit_bradley_terry(train, BradleyTerryConfig.QUICK, seed=0)
     else:
-        model = fit_distributional(split[0], DistributionalConfig.QUICK, seed=0)
-    _check_learned(model, *split)
+        model = fit_distributional(train, DistributionalConfig.QUICK, seed=0)
+    _check_learned(model, train, test)
 
 
 def _uncertainty_data(seed=0):
