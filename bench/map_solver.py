@@ -16,7 +16,7 @@ import numpy as np
 
 from drlhf_algos.reward import log_posterior, map_log_strengths
 
-NUM_ITEMS, NUM_COMPARISONS, TOL = 10_000, 100_000, 1e-10
+NUM_ITEMS, NUM_COMPARISONS, TOL, REPEATS = 10_000, 100_000, 1e-10, 7
 
 
 def problem(seed: int = 0):
@@ -44,13 +44,10 @@ def bare_newman(winners, losers, tol=TOL, max_iterations=100_000):
     return np.log(pi), iteration
 
 
-def timed(fn, repeats):
-    best, out = np.inf, None
-    for _ in range(repeats):
-        start = time.perf_counter()
-        out = fn()
-        best = min(best, time.perf_counter() - start)
-    return best, out
+def timed(fn):
+    start = time.perf_counter()
+    out = fn()
+    return time.perf_counter() - start, out
 
 
 def main() -> None:
@@ -58,10 +55,14 @@ def main() -> None:
 
     winners, losers = problem()
     weights = np.ones(NUM_COMPARISONS)
-    ours_s, ours = timed(lambda: map_log_strengths(winners, losers, weights, 1.0, 1.0, num_items=NUM_ITEMS, tol=TOL), 3)
-    bare_s, (bare, bare_iters) = timed(lambda: bare_newman(winners, losers), 3)
+    ours_s, bare_s = np.inf, np.inf
+    for _ in range(REPEATS):  # interleaved, best of REPEATS: the machine is shared, single runs see load spikes
+        t, ours = timed(lambda: map_log_strengths(winners, losers, weights, 1.0, 1.0, num_items=NUM_ITEMS, tol=TOL))
+        ours_s = min(ours_s, t)
+        t, (bare, bare_iters) = timed(lambda: bare_newman(winners, losers))
+        bare_s = min(bare_s, t)
     pairs = np.stack([winners, losers], axis=1)
-    choix_s, choix_params = timed(lambda: choix.lsr_pairwise(NUM_ITEMS, pairs, alpha=1e-4), 1)
+    choix_s, choix_params = timed(lambda: choix.lsr_pairwise(NUM_ITEMS, pairs, alpha=1e-4))
 
     def post(r):
         return log_posterior(r, winners, losers, weights, 1.0, 1.0)

@@ -36,7 +36,9 @@ class BradleyTerryConfig:
     """Unused by point models (kept so every reward config has it)."""
 
     QUICK: ClassVar[BradleyTerryConfig]
+    QUICK_MLP: ClassVar[BradleyTerryConfig]
     PAPER: ClassVar[BradleyTerryConfig]
+    PAPER_MLP: ClassVar[BradleyTerryConfig]
 
 
 BradleyTerryConfig.QUICK = BradleyTerryConfig(
@@ -45,7 +47,11 @@ BradleyTerryConfig.QUICK = BradleyTerryConfig(
     batch_size=32,
     learning_rate=1e-3,
 )
+BradleyTerryConfig.QUICK_MLP = dataclasses.replace(
+    BradleyTerryConfig.QUICK, network=MLPConfig(hidden_dim=64, num_layers=2)
+)
 BradleyTerryConfig.PAPER = BradleyTerryConfig(network=TransformerConfig(), steps=20_000, batch_size=64)
+BradleyTerryConfig.PAPER_MLP = dataclasses.replace(BradleyTerryConfig.PAPER, network=MLPConfig(256, 3))
 
 
 def bradley_terry_loss(returns_1: torch.Tensor, returns_2: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:

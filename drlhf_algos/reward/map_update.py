@@ -149,7 +149,7 @@ class _Posterior:
         log_denominator = _log_add_exp(self.log_beta + _log_sigmoid(r), log_losses)
         return log_numerator - log_denominator
 
-    def shifted(self, r: np.ndarray, newton_steps: int = 3) -> np.ndarray:
+    def shifted(self, r: np.ndarray, newton_steps: int = 1) -> np.ndarray:
         """``r`` with each connected component moved towards the common shift that maximises the prior.
 
         Newton steps on the concave 1-D prior of each component, clipped to +-1 (a trust region, as saturated
