@@ -98,7 +98,10 @@ def _read_episodes(dataset, ids: np.ndarray) -> dict[str, np.ndarray]:
         truncs.append(np.asarray(episode.truncations, dtype=bool))
         rewards.append(np.asarray(episode.rewards, dtype=np.float64))
         cost = episode.infos.get("cost") if isinstance(episode.infos, dict) else None
-        costs.append(None if cost is None else np.asarray(cost, dtype=np.float64).reshape(-1)[1:])
+        if cost is not None:  # Minari keeps the reset info too (T + 1 entries): step t's cost is entry t + 1
+            cost = np.asarray(cost, dtype=np.float64).reshape(-1)
+            cost = cost[1:] if cost.size == len(episode.actions) + 1 else cost
+        costs.append(cost)
     return {
         "observations": np.concatenate(obs),
         "actions": np.concatenate(actions),

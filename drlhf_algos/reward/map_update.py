@@ -17,9 +17,10 @@ Log-space form used here (every term is a bounded sigmoid, so no strength is eve
                - log[beta_i  sig( r_i) + sum_c:loss(i) w_c sig(r_l - r_w)]
 
 One sigmoid per comparison and two ``np.bincount`` sums per iteration; all items update at once (Jacobi). Theorem
-4.1's proof covers one-item-at-a-time updates; large simultaneous steps are checked against the posterior and halved
-where they would lower it, and each connected component is moved to its best common shift (the slow mode of plain
-Eq. 8), so that convergence takes tens of iterations. The
+4.1's proof covers one-item-at-a-time updates. Here large simultaneous steps (some ``|r' - r| > 0.5``) are checked
+against the posterior and halved where they would lower it (smaller steps are not checked: they were monotone in
+every test, but that is not proven), and after each step every connected component of the comparison graph is moved
+to its best common shift, which removes the slow mode of plain Eq. 8 (tens of iterations instead of hundreds). The
 posterior of Eq. 19 is strictly concave in ``r`` when every ``alpha_i, beta_i > 0``, so the maximiser exists and is
 unique for any comparison graph, disconnected or not, and a never-compared item goes to ``log(alpha_i / beta_i)``.
 No geometric-mean normalisation is applied: the prior already fixes the scale (the strength-1 reference player), and
