@@ -16,12 +16,16 @@ from drlhf_algos.reward.bradley_terry import BradleyTerryConfig, bradley_terry_l
 from drlhf_algos.reward.distributional import DistributionalConfig, energy_score, fit_distributional
 from drlhf_algos.reward.ensemble import EnsembleConfig, EnsembleRewardModel, fit_ensemble
 from drlhf_algos.reward.map_update import MapResult, comparisons_from_labels, log_posterior, map_log_strengths
+from drlhf_algos.reward.methods import REWARD_METHODS, fit_reward_model, reward_config
 from drlhf_algos.reward.models import GaussianRewardModel, PointRewardModel, RewardModel, segment_returns
 from drlhf_algos.reward.networks import MLPConfig, TransformerConfig
 from drlhf_algos.reward.relabel import RewardLabels, relabel
 from drlhf_algos.reward.serialization import load_model, save_model
 
 __all__ = [
+    "REWARD_METHODS",
+    "fit_reward_model",
+    "reward_config",
     "BetaPriorConfig",
     "BetaPriorModel",
     "BradleyTerryConfig",

@@ -238,3 +238,21 @@ def test_from_minari_errors_name_the_field(tmp_path, monkeypatch, rows, tamper, 
     _minari_dataset(tmp_path, monkeypatch, rows, tamper)
     with pytest.raises(PreferenceDataError, match=f"^{field}"):
         from_minari("test/prefs-v0")
+
+
+@pytest.mark.filterwarnings("ignore::UserWarning:minari.utils")
+def test_minari_to_relabelled_rewards_end_to_end(tmp_path, monkeypatch):
+    import torch
+
+    from drlhf_algos.reward import BradleyTerryConfig, MLPConfig, fit_bradley_terry, relabel
+
+    rows = [(0, 2, 1, 0, 4, 0.25, 0), (2, 1, 0, 0, 4, 1.0, 0), (1, 0, 2, 0, 4, 0.0, 0)]
+    _, buffers = _minari_dataset(tmp_path, monkeypatch, rows)
+    data = from_minari("test/prefs-v0")
+    model = fit_bradley_terry(data, BradleyTerryConfig(network=MLPConfig(8, 1), steps=5), seed=0)
+    labels = relabel(model, data)
+    assert labels.mean.shape == labels.std.shape == (6 + 3 + 5,)
+    obs = torch.from_numpy(buffers[2].observations[3:4])[None]  # episode 2, step 3 = flat index 6 + 3 + 3
+    act = torch.nn.functional.one_hot(torch.tensor([[int(buffers[2].actions[3])]]), 4).float()
+    with torch.no_grad():
+        assert labels.mean[12] == pytest.approx(float(model.predict(obs, act)[0]), abs=1e-6)

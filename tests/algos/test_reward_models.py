@@ -191,3 +191,16 @@ def test_relabel_matches_direct_predictions_in_flat_order(data):
     assert full.std[episode * 11 + t] == pytest.approx(float(std[1, 3]), abs=1e-6)
     draws = chunks.sample(np.random.default_rng(0), 3)
     assert draws.shape == (3, data.num_transitions)
+
+
+def test_methods_table_maps_names_to_presets():
+    from drlhf_algos.reward import REWARD_METHODS, reward_config
+
+    assert reward_config("d_rlhf").prior == "beta" and reward_config("d_rlhf_uniform", "paper").prior == "uniform"
+    assert reward_config("rlhf", "paper").network == TransformerConfig()  # Appendix B.1: PT, d_model 256, 4 heads
+    assert reward_config("e_rlhf").num_members == 5
+    assert set(REWARD_METHODS) == {"rlhf", "rlhf_mlp", "e_rlhf", "d_rlhf", "d_rlhf_uniform"}
+    with pytest.raises(ValueError, match="method"):
+        reward_config("ppo")
+    with pytest.raises(ValueError, match="preset"):
+        reward_config("rlhf", "huge")
