@@ -32,8 +32,6 @@ class BradleyTerryConfig:
     """AdamW weight decay."""
     discount: float = 1.0
     """gamma of the segment return r(tau) = sum_t gamma^t r_t (Eq. 1); 1 = plain sum."""
-    min_std: float = 0.0
-    """Unused by point models (kept so every reward config has it)."""
 
     QUICK: ClassVar[BradleyTerryConfig]
     QUICK_MLP: ClassVar[BradleyTerryConfig]
