@@ -1,7 +1,8 @@
 """E-RLHF: an ensemble of Bradley-Terry reward models evaluated as one batched computation.
 
-The members' parameters are stacked along a leading member axis (``torch.func.stack_module_state``) and the
-network runs once under ``torch.func.vmap`` over that axis, instead of a Python loop per member. Each member
+The members are ordinary networks whose parameters are stacked along a leading member axis
+(``torch.func.stack_module_state``); all members then run as one grouped computation (batched matmuls and one fused
+attention call, :mod:`drlhf_algos.reward.grouped`), instead of a Python loop per member. Each member
 trains on its own mini-batch stream (independent samplers), from its own initialisation. The model's per-step
 ``mean`` is the E-RLHF reward ``mu + k * sigma`` (``k = std_coefficient``; k < 0 is pessimistic), and ``std`` is
 ``sigma``, the members' standard deviation (unbiased, over ``num_members``).
@@ -9,19 +10,18 @@ trains on its own mini-batch stream (independent samplers), from its own initial
 
 from __future__ import annotations
 
-import copy
 import dataclasses
 from typing import ClassVar
 
 import numpy as np
 import torch
 from torch import nn
-from torch.func import functional_call, stack_module_state, vmap
-from torch.nn.attention import SDPBackend, sdpa_kernel
+from torch.func import stack_module_state
 
 from drlhf_algos.preferences import PairSampler, PreferenceData, gather_windows
 from drlhf_algos.reward._training import child_seeds, run_steps
 from drlhf_algos.reward.bradley_terry import BradleyTerryConfig, bradley_terry_loss
+from drlhf_algos.reward.grouped import grouped_forward
 from drlhf_algos.reward.models import RewardModel, segment_returns
 from drlhf_algos.reward.networks import build_network
 
@@ -57,41 +57,17 @@ class EnsembleRewardModel(RewardModel):
     def __init__(self, config: EnsembleConfig, obs_dim: int, act_dim: int, context_length: int | None):
         super().__init__(config, obs_dim, act_dim, context_length)
         members = [build_network(config.member.network, obs_dim, act_dim, 1) for _ in range(config.num_members)]
-        params, buffers = stack_module_state(members)
+        params, _ = stack_module_state(members)  # the networks have no buffers
         self.stacked = nn.ParameterDict({k.replace(".", "__"): nn.Parameter(v) for k, v in params.items()})
-        for key, value in buffers.items():
-            self.register_buffer("buf__" + key.replace(".", "__"), value)
-        self.__dict__["_template"] = copy.deepcopy(members[0]).to("meta")  # stateless, not a submodule
-
-    def train(self, mode: bool = True):
-        self._template.train(mode)
-        return super().train(mode)
-
-    def _state(self):
-        params = {k.replace("__", "."): v for k, v in self.stacked.items()}
-        buffers = {k[5:].replace("__", "."): v for k, v in self.named_buffers() if k.startswith("buf__")}
-        return params, buffers
 
     def member_rewards(self, observations: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         """(E, B, T) per-member rewards; inputs (B, T, ·) shared by all members or (E, B, T, ·) one per member."""
-        params, buffers = self._state()
-        data_dim = 0 if observations.dim() == 4 else None
-
-        def one(p, b, obs, act):
-            return functional_call(self._template, (p, b), (obs, act)).squeeze(-1)
-
-        # The math attention kernel is made of batched ops; the fused CPU kernel has no vmap rule and would fall
-        # back to a per-member loop.
-        # Likewise the encoder's fused inference fast path (eval mode without grad) is switched off for the call.
-        fastpath = torch.backends.mha.get_fastpath_enabled()
-        torch.backends.mha.set_fastpath_enabled(False)
-        try:
-            with sdpa_kernel(SDPBackend.MATH):
-                return vmap(one, in_dims=(0, 0, data_dim, data_dim), randomness="different")(
-                    params, buffers, observations, actions
-                )
-        finally:
-            torch.backends.mha.set_fastpath_enabled(fastpath)
+        e = self.config.num_members
+        if observations.dim() == 3:
+            observations = observations.expand(e, *observations.shape)
+            actions = actions.expand(e, *actions.shape)
+        params = {k.replace("__", "."): v for k, v in self.stacked.items()}
+        return grouped_forward(params, self.config.member.network, observations, actions, self.training).squeeze(-1)
 
     def predict(self, observations, actions):
         rewards = self.member_rewards(observations, actions)

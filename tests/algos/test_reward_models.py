@@ -86,15 +86,18 @@ def test_energy_score_is_minimised_by_the_target_spread():
     assert scores[1.0] < scores[0.3] and scores[1.0] < scores[3.0]
 
 
-def test_ensemble_is_one_batched_computation_equal_to_each_member(data):
-    model = fit_ensemble(data, EnsembleConfig(BradleyTerryConfig(network=TINY_TF, steps=3), num_members=3), seed=0)
+@pytest.mark.parametrize("network", [TINY_TF, TINY_MLP, TransformerConfig(32, 4, 2, 16, 0.0, 8)])
+def test_ensemble_is_one_batched_computation_equal_to_each_member(data, network):
+    model = fit_ensemble(data, EnsembleConfig(BradleyTerryConfig(network=network, steps=3), num_members=3), seed=0)
     seg = gather_windows(data, np.array([0, 1, 2]), np.array([0, 3, 5]), 4)
-    batched = model.member_rewards(seg.observations, seg.actions)
+    with torch.no_grad():
+        batched = model.member_rewards(seg.observations, seg.actions)
     for e in range(3):
-        member = build_network(TINY_TF, data.obs_dim, data.act_dim, 1)
+        member = build_network(network, data.obs_dim, data.act_dim, 1)
         member.load_state_dict({k.replace("__", "."): v[e] for k, v in model.stacked.items()})
         member.eval()
-        torch.testing.assert_close(batched[e], member(seg.observations, seg.actions).squeeze(-1))
+        with torch.no_grad():  # also exercises nn.TransformerEncoder's fused inference path in the reference
+            torch.testing.assert_close(batched[e], member(seg.observations, seg.actions).squeeze(-1))
     mean, std = model.predict(seg.observations, seg.actions)
     torch.testing.assert_close(mean, batched.mean(0))
     torch.testing.assert_close(std, batched.std(0))
