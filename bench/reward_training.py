@@ -1,7 +1,7 @@
 """Reward-model throughput at the quick-preset sizes: training (segment pairs/s) and relabelling (transitions/s).
 
 Synthetic data, segment length 100 (the paper's length for PointMaze, Swimmer and Ant), obs_dim 17, act_dim 8, one
-torch thread. The peer run in the same script is the E-RLHF ensemble (5 members) trained as one vmapped computation
+torch thread. The peer run in the same script is the E-RLHF ensemble (5 members) trained as one grouped computation
 against the same 5 members trained one after another in a Python loop; the last line is that speed-up.
 
 Run: ``PYTHONPATH=. python bench/reward_training.py``
