@@ -1,0 +1,171 @@
+"""The SAC-style skeleton shared by continuous CQL and CODAC: one update = critic step, dual step, actor step.
+
+Subclasses supply the critic loss and the actor's score. All sampled actions (uniform, policy at s, policy at s')
+and the dataset actions go through the critic ensemble in one batched call. For static CVaR the "context" the
+networks see is the observation with the scaled threshold appended (see ``static_cvar``).
+"""
+
+from __future__ import annotations
+
+import copy
+from typing import NamedTuple
+
+import torch
+from torch import nn
+
+from .config import CQLConfig
+from .data import TransitionBatch
+from .losses import next_threshold
+from .multipliers import EntropyTemperature, LagrangeMultiplier
+from .networks import TanhGaussianActor, soft_update_
+from .static_cvar import ThresholdScaler
+
+
+class Contexts(NamedTuple):
+    """What the networks see at s and s' (observation, plus scaled threshold for static CVaR)."""
+
+    now: torch.Tensor  # (B, ctx_dim)
+    next: torch.Tensor  # (B, ctx_dim)
+    threshold: torch.Tensor | None  # (B,) q carried by the tuples, static CVaR only
+
+
+class PolicySamples(NamedTuple):
+    """Actions for the conservative penalty (no gradient); importance offsets already computed."""
+
+    ood_actions: torch.Tensor  # (B, 3K, act_dim): uniform, policy at s, policy at s'
+    log_density: torch.Tensor  # (B, 3K) log-density of each sampled action under its proposal
+    next_action: torch.Tensor  # (B, act_dim) target action a' ~ pi(s')
+    next_log_prob: torch.Tensor  # (B,)
+
+
+class ContinuousActorCritic:
+    """Networks and optimisers in, ``update(batch) -> dict`` out; ``state_dict``/``load_state_dict``."""
+
+    def __init__(
+        self, critic: nn.Module, actor: TanhGaussianActor, config: CQLConfig, scaler: ThresholdScaler | None = None
+    ):
+        self.config, self.critic, self.actor, self.scaler = config, critic, actor, scaler
+        self.target_critic = copy.deepcopy(critic).requires_grad_(False)
+        self.critic_optimizer = torch.optim.Adam(critic.parameters(), lr=config.critic_lr)
+        self.actor_optimizer = torch.optim.Adam(actor.parameters(), lr=config.actor_lr)
+        act_dim = actor.spec["act_dim"]
+        self.temperature = EntropyTemperature(target_entropy=-float(act_dim), lr=config.alpha_lr)
+        self.lagrange = (
+            LagrangeMultiplier(config.lagrange_threshold, config.lagrange_lr, config.lagrange_max)
+            if config.lagrange
+            else None
+        )
+        self.uniform_log_density = -float(torch.log(2 * actor.scale).sum())
+
+    # --- the update -----------------------------------------------------------------------------------------
+    def update(self, batch: TransitionBatch) -> dict[str, float]:
+        ctx = self._contexts(batch)
+        with torch.no_grad():
+            samples = self._policy_samples(ctx)
+        td_loss, penalty = self.critic_losses(batch, ctx, samples)  # scalar, (E,)
+        weight = self.config.cql_weight * (self.lagrange.value if self.lagrange else 1.0)
+        critic_loss = td_loss + weight * penalty.sum()
+        self.critic_optimizer.zero_grad(set_to_none=True)
+        critic_loss.backward()
+        self.critic_optimizer.step()
+        if self.lagrange:
+            self.lagrange.update(penalty.mean())
+        actor_loss, log_prob = self._actor_step(ctx)
+        self.temperature.update(log_prob)
+        soft_update_(self.target_critic, self.critic, self.config.tau)
+        metrics = torch.stack(
+            [
+                td_loss,
+                penalty.mean(),
+                actor_loss,
+                self.temperature.value,
+                self.lagrange.value if self.lagrange else torch.tensor(1.0),
+            ]
+        ).tolist()
+        return dict(
+            zip(
+                ("critic_td_loss", "conservative_penalty", "actor_loss", "entropy_alpha", "lagrange_multiplier"),
+                metrics,
+                strict=True,
+            )
+        )
+
+    def critic_losses(self, batch: TransitionBatch, ctx: Contexts, samples: PolicySamples):
+        """TD loss (scalar, summed over members) and conservative penalty per member (E,)."""
+        raise NotImplementedError
+
+    def actor_score(self, ctx_now: torch.Tensor, actions: torch.Tensor, threshold) -> torch.Tensor:
+        """The value the actor maximises at (context, action), (B,)."""
+        raise NotImplementedError
+
+    def _actor_step(self, ctx: Contexts) -> tuple[torch.Tensor, torch.Tensor]:
+        actions, log_prob = self.actor(ctx.now)
+        loss = (self.temperature.value * log_prob - self.actor_score(ctx.now, actions, ctx.threshold)).mean()
+        params = list(self.actor.parameters())
+        # Gradients for the actor only: the critic's weight gradients are never computed.
+        for p, g in zip(params, torch.autograd.grad(loss, params), strict=True):
+            p.grad = g
+        self.actor_optimizer.step()
+        return loss.detach(), log_prob.detach()
+
+    # --- pieces ---------------------------------------------------------------------------------------------
+    def _contexts(self, batch: TransitionBatch) -> Contexts:
+        if self.scaler is None:
+            return Contexts(batch.observations, batch.next_observations, None)
+        threshold = self.scaler.sample(batch.rewards.shape[0])
+        following = next_threshold(threshold, batch.rewards, self.config.gamma)
+        return Contexts(
+            self.scaler.augment(batch.observations, threshold),
+            self.scaler.augment(batch.next_observations, following),
+            threshold,
+        )
+
+    def _policy_samples(self, ctx: Contexts) -> PolicySamples:
+        batch, k = ctx.now.shape[0], self.config.n_sampled_actions
+        actions, log_prob = self.actor(torch.cat([ctx.now, ctx.next]).repeat_interleave(k, dim=0))
+        actions, log_prob = actions.view(2, batch, k, -1), log_prob.view(2, batch, k)
+        scale, offset = self.actor.scale, self.actor.offset
+        uniform = (2 * torch.rand(batch, k, actions.shape[-1]) - 1) * scale + offset
+        log_uniform = torch.full((batch, k), self.uniform_log_density)
+        return PolicySamples(
+            ood_actions=torch.cat([uniform, actions[0], actions[1]], dim=1),
+            log_density=torch.cat([log_uniform, log_prob[0], log_prob[1]], dim=1),
+            next_action=actions[1, :, 0],
+            next_log_prob=log_prob[1, :, 0],
+        )
+
+    @staticmethod
+    def critic_inputs(ctx_now: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        """Rows ``[context, action]`` for actions (B, act_dim) or (B, K, act_dim) -> (B or B*K, ctx + act)."""
+        if actions.dim() == 3:
+            ctx_now = ctx_now.unsqueeze(1).expand(-1, actions.shape[1], -1)
+            return torch.cat([ctx_now, actions], dim=-1).flatten(0, 1)
+        return torch.cat([ctx_now, actions], dim=-1)
+
+    def _soft_target(self, values: torch.Tensor, samples: PolicySamples) -> torch.Tensor:
+        """``values`` (E, B, ...) of the target critic -> min over members, minus the entropy backup if on."""
+        value = values.amin(0)
+        if self.config.backup_entropy:
+            log_prob = samples.next_log_prob.view(-1, *([1] * (value.dim() - 1)))
+            value = value - self.temperature.value * log_prob
+        return value
+
+    # --- checkpointing --------------------------------------------------------------------------------------
+    def state_dict(self) -> dict:
+        state = {
+            "critic": self.critic.state_dict(),
+            "target_critic": self.target_critic.state_dict(),
+            "actor": self.actor.state_dict(),
+            "critic_optimizer": self.critic_optimizer.state_dict(),
+            "actor_optimizer": self.actor_optimizer.state_dict(),
+            "temperature": self.temperature.state_dict(),
+        }
+        if self.lagrange:
+            state["lagrange"] = self.lagrange.state_dict()
+        return state
+
+    def load_state_dict(self, state: dict) -> None:
+        for name in ("critic", "target_critic", "actor", "critic_optimizer", "actor_optimizer", "temperature"):
+            getattr(self, name).load_state_dict(state[name])
+        if self.lagrange:
+            self.lagrange.load_state_dict(state["lagrange"])

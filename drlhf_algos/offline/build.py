@@ -1,0 +1,68 @@
+"""Pick the learner a config and a dataset call for, and turn a trained learner into its policy."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .codac import CODAC
+from .config import CODACConfig, CQLConfig
+from .cql import CQL
+from .data import OfflineDataset
+from .discrete import DiscreteCODAC, DiscreteCQL
+from .policies import ActorPolicy, DiscreteGreedyPolicy, StaticCVaRPolicy
+from .reward_source import RewardSource
+from .static_cvar import threshold_range_from_data
+
+
+def make_learner(
+    config: CQLConfig,
+    dataset: OfflineDataset,
+    rewards: RewardSource,
+    seed: int = 0,
+    action_low=None,
+    action_high=None,
+    n_actions: int | None = None,
+):
+    """CQL / CODAC for continuous actions (box ``[action_low, action_high]``, default [-1, 1]) or their discrete
+    variants (``n_actions`` defaults to the largest action in the data + 1). For static CVaR without a
+    ``threshold_range`` in the config, the range comes from the data's returns-to-go under ``rewards.expected``."""
+    is_codac = isinstance(config, CODACConfig)
+    threshold_range = None
+    if is_codac and config.objective == "static_cvar":
+        threshold_range = config.threshold_range or threshold_range_from_data(dataset, rewards.expected, config.gamma)
+    if dataset.discrete:
+        n_actions = n_actions or dataset.action_dim
+        if is_codac:
+            return DiscreteCODAC(dataset.obs_dim, n_actions, config, seed, threshold_range)
+        return DiscreteCQL(dataset.obs_dim, n_actions, config, seed)
+    act_dim = dataset.action_dim
+    low = np.full(act_dim, -1.0) if action_low is None else np.broadcast_to(action_low, (act_dim,))
+    high = np.full(act_dim, 1.0) if action_high is None else np.broadcast_to(action_high, (act_dim,))
+    if not np.all(low < high):
+        raise ValueError(f"action_low must be below action_high, got {low} and {high}")
+    low, high = low.astype(float).tolist(), high.astype(float).tolist()
+    if is_codac:
+        return CODAC(dataset.obs_dim, act_dim, low, high, config, seed, threshold_range)
+    return CQL(dataset.obs_dim, act_dim, low, high, config, seed)
+
+
+def learned_policy(learner, reward_fn=None):
+    """The acting policy of a learner (greedy / actor mean / static CVaR with its threshold)."""
+    config = learner.config
+    objective = getattr(config, "objective", "q")
+    if objective == "static_cvar":
+        actor = getattr(learner, "actor", None)
+        return StaticCVaRPolicy(
+            learner.critic,
+            (learner.scaler.low, learner.scaler.high),
+            config.gamma,
+            config.cvar_alpha,
+            actor=actor,
+            n_quantiles=config.n_quantiles,
+            n_threshold_candidates=config.n_threshold_candidates,
+            reward_fn=reward_fn,
+        )
+    if isinstance(learner, (DiscreteCQL, DiscreteCODAC)):
+        n_quantiles = getattr(config, "n_quantiles", 32)
+        return DiscreteGreedyPolicy(learner.critic, objective, getattr(config, "cvar_alpha", 1.0), n_quantiles)
+    return ActorPolicy(learner.actor)

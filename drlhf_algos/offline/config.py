@@ -1,0 +1,151 @@
+"""Frozen configs of the offline learners and the training loop, with the ``paper`` and ``quick`` presets.
+
+``paper`` follows the paper's Appendix B, which keeps CODAC's defaults (Ma et al. 2021): twin critics 3x256 with
+LayerNorm, 32 quantiles, IQN cosine embedding 64, critic lr 3e-4, actor lr 3e-5, tau 5e-3, gamma 0.99, the
+conservative penalty with 10 sampled actions and weight 10, Lagrange threshold 10, batch 256, 500 epochs of
+1000 updates. ``quick`` is sized for a 2-core CPU (a few minutes per run at one torch thread).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+Objective = Literal["expectation", "cvar", "static_cvar"]
+
+
+@dataclass(frozen=True)
+class CQLConfig:
+    """Conservative Q-learning (Kumar et al. 2020): SAC-based for continuous actions, Q-learning for discrete."""
+
+    hidden: tuple[int, ...] = (256, 256, 256)
+    """Hidden layer widths of critics and actor."""
+    n_critics: int = 2
+    """Critic ensemble size; targets use the minimum over members (2 = clipped double Q)."""
+    layer_norm: bool = False
+    """LayerNorm after each hidden layer of the critics."""
+    gamma: float = 0.99
+    """Discount factor."""
+    tau: float = 5e-3
+    """Polyak rate of the target critics."""
+    critic_lr: float = 3e-4
+    """Adam learning rate of the critics."""
+    actor_lr: float = 3e-5
+    """Adam learning rate of the actor (continuous actions only)."""
+    cql_weight: float = 10.0
+    """Weight of the conservative penalty (Eq. 11's lambda); with ``lagrange`` it multiplies the multiplier."""
+    n_sampled_actions: int = 10
+    """Actions sampled per state and per source (uniform, policy at s, policy at s') for the logsumexp."""
+    temperature: float = 1.0
+    """Temperature of the logsumexp in the penalty."""
+    lagrange: bool = False
+    """Tune a multiplier on the penalty by dual descent so that the penalty approaches ``lagrange_threshold``."""
+    lagrange_threshold: float = 10.0
+    """Target value of the penalty for the Lagrange variant."""
+    lagrange_max: float = 100.0
+    """Upper bound of the multiplier (projected after every dual step, so it can come back down)."""
+    lagrange_lr: float = 3e-4
+    """Adam learning rate of the log-multiplier."""
+    alpha_lr: float = 3e-4
+    """Adam learning rate of SAC's log entropy temperature (continuous actions only)."""
+    backup_entropy: bool = False
+    """Subtract ``alpha * log pi(a'|s')`` in the TD target (SAC-style soft backup)."""
+
+    def __post_init__(self):
+        _check_positive(
+            self,
+            (
+                "n_critics",
+                "tau",
+                "critic_lr",
+                "actor_lr",
+                "n_sampled_actions",
+                "temperature",
+                "lagrange_max",
+                "lagrange_lr",
+                "alpha_lr",
+            ),
+        )
+        _check_range(self, "gamma", 0.0, 1.0)
+        if self.cql_weight < 0:
+            raise ValueError(f"cql_weight must be >= 0, got {self.cql_weight}")
+        if not self.hidden or min(self.hidden) <= 0:
+            raise ValueError(f"hidden must be non-empty positive widths, got {self.hidden}")
+
+
+@dataclass(frozen=True)
+class CODACConfig(CQLConfig):
+    """CODAC (Ma et al. 2021): conservative quantile critics; objective expectation, CVaR, or static CVaR."""
+
+    layer_norm: bool = True
+    """LayerNorm after each hidden layer of the critics (CODAC default)."""
+    backup_entropy: bool = True
+    """Subtract ``alpha * log pi(a'|s')`` from the target quantiles, as CODAC does."""
+    n_quantiles: int = 32
+    """Sampled fractions per state for the predicted quantiles and for the actor objective."""
+    n_target_quantiles: int = 32
+    """Sampled fractions per state for the target quantiles."""
+    kappa: float = 1.0
+    """Huber threshold of the quantile-Huber loss (Eq. 12)."""
+    objective: Objective = "expectation"
+    """``expectation`` (risk-neutral), ``cvar`` (CVaR_alpha distortion of the fractions; CODAC's risk-averse
+    actor), or ``static_cvar`` (Lim & Malik 2022, Eq. 13: threshold-augmented state, D-RLHF)."""
+    cvar_alpha: float = 0.1
+    """Confidence level alpha of CVaR for the ``cvar`` and ``static_cvar`` objectives."""
+    threshold_range: tuple[float, float] | None = None
+    """Range of the static-CVaR threshold q; offline tuples carry q ~ U(range). None: derived from the data's
+    discounted returns-to-go under the reward source's expected rewards, widened by 10% on each side."""
+    n_threshold_candidates: int = 64
+    """Grid size over ``threshold_range`` searched for the initial threshold at an episode's first step."""
+
+    def __post_init__(self):
+        super().__post_init__()
+        _check_positive(self, ("n_quantiles", "n_target_quantiles", "kappa", "n_threshold_candidates"))
+        _check_range(self, "cvar_alpha", 0.0, 1.0)
+        if self.objective not in ("expectation", "cvar", "static_cvar"):
+            raise ValueError(f"objective must be expectation, cvar or static_cvar, got {self.objective!r}")
+        if self.threshold_range is not None and not self.threshold_range[0] < self.threshold_range[1]:
+            raise ValueError(f"threshold_range must be (low, high) with low < high, got {self.threshold_range}")
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """The offline training loop: budget, batch and checkpoints."""
+
+    n_updates: int = 500_000
+    """Gradient updates in total (budget by updates: the paper's 500 epochs of 1000)."""
+    batch_size: int = 256
+    """Transitions per update."""
+    checkpoint_every: int = 10_000
+    """Write a checkpoint (networks, optimisers, RNG states, step) every this many updates and at the end."""
+    progress: bool = False
+    """Show a tqdm progress bar."""
+
+    def __post_init__(self):
+        _check_positive(self, ("n_updates", "batch_size", "checkpoint_every"))
+
+
+def _check_positive(config, names: tuple[str, ...]) -> None:
+    for name in names:
+        if not getattr(config, name) > 0:
+            raise ValueError(f"{name} must be > 0, got {getattr(config, name)}")
+
+
+def _check_range(config, name: str, low: float, high: float) -> None:
+    value = getattr(config, name)
+    if not low < value <= high:
+        raise ValueError(f"{name} must be in ({low}, {high}], got {value}")
+
+
+CQL_PAPER = CQLConfig()
+CQL_QUICK = CQLConfig(hidden=(128, 128), actor_lr=1e-4)
+CODAC_PAPER = CODACConfig(objective="static_cvar")
+CODAC_QUICK = CODACConfig(
+    hidden=(128, 128), n_quantiles=16, n_target_quantiles=16, actor_lr=1e-4, objective="static_cvar"
+)
+TRAIN_PAPER = TrainConfig()
+TRAIN_QUICK = TrainConfig(n_updates=5_000, batch_size=128, checkpoint_every=1_000)
+PRESETS = {
+    "paper": {"cql": CQL_PAPER, "codac": CODAC_PAPER, "train": TRAIN_PAPER},
+    "quick": {"cql": CQL_QUICK, "codac": CODAC_QUICK, "train": TRAIN_QUICK},
+}

@@ -1,0 +1,167 @@
+"""Networks for the offline learners: ensembles evaluated as one batched matmul, IQN quantile critics, actors.
+
+Every ensemble (twin critics included) stores its members' weights stacked, ``(E, in, out)``, and runs all
+members in one ``torch.matmul``/``baddbmm`` per layer instead of a Python loop per member: small RL networks are
+bound by per-op overhead, not by FLOPs. Each class records the constructor arguments it was built with in
+``spec`` so that policies can be saved as plain tensors and rebuilt (``torch.load(weights_only=True)``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+from torch.distributions import Normal, TanhTransform, TransformedDistribution
+
+N_COSINES = 64  # IQN cosine embedding size (CODAC default)
+
+
+class EnsembleLinear(nn.Module):
+    """``E`` independent affine maps; input (B, in) is shared by every member, (E, B, in) is per member."""
+
+    def __init__(self, n_members: int, in_features: int, out_features: int):
+        super().__init__()
+        self.weight = nn.Parameter(torch.empty(n_members, in_features, out_features))
+        self.bias = nn.Parameter(torch.empty(n_members, 1, out_features))
+        bound = 1.0 / math.sqrt(in_features)  # nn.Linear's default init, per member
+        nn.init.uniform_(self.weight, -bound, bound)
+        nn.init.uniform_(self.bias, -bound, bound)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if x.dim() == 2:  # (B, in), shared: one broadcast matmul gives (E, B, out)
+            return torch.matmul(x, self.weight) + self.bias
+        return torch.baddbmm(self.bias, x, self.weight)  # (E, B, in) -> (E, B, out)
+
+
+class EnsembleLayerNorm(nn.Module):
+    """LayerNorm over the last dim with a separate gain and bias per ensemble member."""
+
+    def __init__(self, n_members: int, features: int):
+        super().__init__()
+        self.weight = nn.Parameter(torch.ones(n_members, 1, features))
+        self.bias = nn.Parameter(torch.zeros(n_members, 1, features))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:  # (E, B, F)
+        return torch.addcmul(self.bias, F.layer_norm(x, x.shape[-1:]), self.weight)
+
+
+def _ensemble_stack(n_members: int, sizes: list[int], layer_norm: bool, last_activation: bool) -> nn.Sequential:
+    layers: list[nn.Module] = []
+    for i, (fan_in, fan_out) in enumerate(zip(sizes[:-1], sizes[1:], strict=True)):
+        layers.append(EnsembleLinear(n_members, fan_in, fan_out))
+        if i < len(sizes) - 2 or last_activation:
+            if layer_norm:
+                layers.append(EnsembleLayerNorm(n_members, fan_out))
+            layers.append(nn.ReLU())
+    return nn.Sequential(*layers)
+
+
+class EnsembleMLP(nn.Module):
+    """``E`` MLPs ``in_dim -> hidden... -> out_dim`` run together; output (E, B, out_dim)."""
+
+    def __init__(self, n_members: int, in_dim: int, out_dim: int, hidden: tuple[int, ...], layer_norm: bool = False):
+        super().__init__()
+        self.spec = dict(
+            n_members=n_members, in_dim=in_dim, out_dim=out_dim, hidden=list(hidden), layer_norm=layer_norm
+        )
+        self.net = _ensemble_stack(n_members, [in_dim, *hidden, out_dim], layer_norm, last_activation=False)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.net(x)
+
+
+class QuantileEnsemble(nn.Module):
+    """IQN quantile critics: ``theta_tau(x)`` for sampled fractions ``tau``, for ``E`` members at once.
+
+    ``x`` (B, in_dim) is the critic input (observation, plus action for continuous critics, plus the scaled
+    threshold for static CVaR). The first hidden layer embeds ``x``; the fractions get the cosine embedding
+    ``cos(pi * i * tau), i = 0..63`` mapped to the same width; their elementwise product goes through the remaining
+    layers to ``out_dim`` values (1 for continuous critics, one per action for discrete ones).
+    """
+
+    def __init__(self, n_members: int, in_dim: int, out_dim: int, hidden: tuple[int, ...], layer_norm: bool = True):
+        super().__init__()
+        if len(hidden) < 2:
+            raise ValueError(f"hidden must have at least 2 layers for a quantile critic, got {hidden}")
+        self.spec = dict(
+            n_members=n_members, in_dim=in_dim, out_dim=out_dim, hidden=list(hidden), layer_norm=layer_norm
+        )
+        self.n_members, self.out_dim = n_members, out_dim
+        self.base = _ensemble_stack(n_members, [in_dim, hidden[0]], layer_norm, last_activation=True)
+        self.tau_embed = _ensemble_stack(n_members, [N_COSINES, hidden[0]], layer_norm, last_activation=True)
+        self.head = _ensemble_stack(n_members, [*hidden, out_dim], layer_norm, last_activation=False)
+        self.register_buffer("cosine_freqs", math.pi * torch.arange(N_COSINES, dtype=torch.float32))
+
+    def forward(self, x: torch.Tensor, taus: torch.Tensor) -> torch.Tensor:
+        """x (B, in_dim), taus (B, N) -> quantiles (E, B, N, out_dim); out_dim is squeezed when it is 1."""
+        return self.forward_many([(x, taus)])[0]
+
+    def forward_many(self, pairs: list[tuple[torch.Tensor, torch.Tensor]]) -> list[torch.Tensor]:
+        """Several ``(x_i, taus_i)`` groups with different N_i through one pass of each layer."""
+        for x, taus in pairs:
+            assert x.shape[0] == taus.shape[0] and taus.dim() == 2, f"x {tuple(x.shape)}, taus {tuple(taus.shape)}"
+        state = self.base(torch.cat([x for x, _ in pairs]))  # (E, sum B_i, H)
+        cosines = torch.cos(torch.cat([taus.reshape(-1, 1) for _, taus in pairs]) * self.cosine_freqs)
+        tau = self.tau_embed(cosines)  # (E, sum B_i N_i, H)
+        states = state.split([x.shape[0] for x, _ in pairs], dim=1)
+        taus_emb = tau.split([t.numel() for _, t in pairs], dim=1)
+        merged = [
+            (s.unsqueeze(2) * e.view(self.n_members, *t.shape, -1)).flatten(1, 2)  # (E, B_i * N_i, H)
+            for s, e, (_, t) in zip(states, taus_emb, pairs, strict=True)
+        ]
+        out = self.head(torch.cat(merged, dim=1)).split([t.numel() for _, t in pairs], dim=1)
+        shaped = [o.view(self.n_members, *t.shape, self.out_dim) for o, (_, t) in zip(out, pairs, strict=True)]
+        return [o.squeeze(-1) if self.out_dim == 1 else o for o in shaped]
+
+
+class TanhGaussianActor(nn.Module):
+    """SAC actor: a tanh-squashed Gaussian, rescaled from (-1, 1) to the action box ``[low, high]``."""
+
+    def __init__(self, obs_dim: int, act_dim: int, hidden: tuple[int, ...], low: list[float], high: list[float]):
+        super().__init__()
+        self.spec = dict(obs_dim=obs_dim, act_dim=act_dim, hidden=list(hidden), low=list(low), high=list(high))
+        self.trunk = _ensemble_stack(1, [obs_dim, *hidden], layer_norm=False, last_activation=True)
+        self.mean_and_log_std = EnsembleLinear(1, hidden[-1], 2 * act_dim)
+        low_t, high_t = torch.tensor(low, dtype=torch.float32), torch.tensor(high, dtype=torch.float32)
+        self.register_buffer("scale", (high_t - low_t) / 2)
+        self.register_buffer("offset", (high_t + low_t) / 2)
+
+    def distribution(self, obs: torch.Tensor) -> TransformedDistribution:
+        mean, log_std = self.mean_and_log_std(self.trunk(obs))[0].chunk(2, dim=-1)  # (B, act_dim) each
+        base = Normal(mean, log_std.clamp(-5.0, 2.0).exp())
+        return TransformedDistribution(base, [TanhTransform(cache_size=1)])
+
+    def forward(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """A reparameterised sample and its log-probability: (B, act_dim), (B,)."""
+        dist = self.distribution(obs)
+        squashed = dist.rsample()
+        log_prob = dist.log_prob(squashed).sum(-1) - torch.log(self.scale).sum()
+        return squashed * self.scale + self.offset, log_prob
+
+    def deterministic(self, obs: torch.Tensor) -> torch.Tensor:
+        mean = self.mean_and_log_std(self.trunk(obs))[0].chunk(2, dim=-1)[0]
+        return torch.tanh(mean) * self.scale + self.offset
+
+
+NETWORKS = {cls.__name__: cls for cls in (EnsembleMLP, QuantileEnsemble, TanhGaussianActor)}
+
+
+def network_record(net: nn.Module) -> dict:
+    """Plain-data record of a network (class name, constructor arguments, weights) for saving."""
+    return {"class": type(net).__name__, "spec": dict(net.spec), "state": net.state_dict()}
+
+
+def network_from_record(record: dict) -> nn.Module:
+    spec = dict(record["spec"])
+    spec["hidden"] = tuple(spec["hidden"])
+    net = NETWORKS[record["class"]](**spec)
+    net.load_state_dict(record["state"])
+    return net
+
+
+@torch.no_grad()
+def soft_update_(target: nn.Module, source: nn.Module, tau: float) -> None:
+    """Polyak averaging ``target <- (1 - tau) target + tau source`` in one fused op over all tensors."""
+    torch._foreach_lerp_(list(target.parameters()), list(source.parameters()), tau)

@@ -1,0 +1,136 @@
+"""The offline training loop: seeded, checkpointed atomically, resumable to the bit, stopped by non-finite losses.
+
+Randomness: batch indices and reward samples come from a numpy ``Generator``, everything inside the learners
+(fractions, sampled actions, thresholds) from torch's global generator; both states go into each checkpoint
+with the networks, optimisers and step, so a resumed run replays exactly the updates an uninterrupted run
+makes (bitwise on the same machine and torch build, one torch thread).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Callable
+from pathlib import Path
+from typing import Protocol
+
+import numpy as np
+import torch
+
+from .config import TrainConfig
+from .data import OfflineDataset, TransitionBatch
+from .reward_source import RewardSource
+
+CHECKPOINT = "checkpoint.pt"
+
+
+class Learner(Protocol):
+    def update(self, batch: TransitionBatch) -> dict[str, float]: ...
+
+    def state_dict(self) -> dict: ...
+
+    def load_state_dict(self, state: dict) -> None: ...
+
+
+class NonFiniteLossError(RuntimeError):
+    """A loss or metric became NaN or infinite; the last good checkpoint is left in place."""
+
+
+def _write_atomically(obj: dict, path: Path) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "wb") as f:
+        torch.save(obj, f)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+def _rng_state_plain(rng: np.random.Generator) -> dict:
+    # Big ints (PCG64's 128-bit state) as strings: weights_only unpickling accepts plain types only.
+    state = rng.bit_generator.state
+    return {
+        "bit_generator": state["bit_generator"],
+        "state": {k: str(v) for k, v in state["state"].items()},
+        "has_uint32": state["has_uint32"],
+        "uinteger": state["uinteger"],
+    }
+
+
+def _restore_rng(rng: np.random.Generator, plain: dict) -> None:
+    rng.bit_generator.state = {**plain, "state": {k: int(v) for k, v in plain["state"].items()}}
+
+
+def save_checkpoint(path: Path, step: int, learner: Learner, rng: np.random.Generator) -> None:
+    _write_atomically(
+        {
+            "step": step,
+            "learner": learner.state_dict(),
+            "torch_rng": torch.get_rng_state(),
+            "numpy_rng": _rng_state_plain(rng),
+        },
+        path,
+    )
+
+
+def load_checkpoint(path: Path, learner: Learner, rng: np.random.Generator) -> int:
+    """Restore learner and RNG states from ``path``; returns the step it was written at."""
+    state = torch.load(path, weights_only=True)
+    learner.load_state_dict(state["learner"])
+    torch.set_rng_state(state["torch_rng"])
+    _restore_rng(rng, state["numpy_rng"])
+    return int(state["step"])
+
+
+def train(
+    learner: Learner,
+    dataset: OfflineDataset,
+    rewards: RewardSource,
+    config: TrainConfig,
+    seed: int,
+    run_dir: str | os.PathLike | None = None,
+    on_update: Callable[[int, dict[str, float]], None] | None = None,
+) -> dict[str, float]:
+    """Run ``config.n_updates`` updates of ``learner`` on batches of ``dataset`` with rewards from ``rewards``.
+
+    With ``run_dir``, a checkpoint is written there every ``checkpoint_every`` updates and at the end, and a run
+    finding one resumes from it (a finished run returns at once). ``on_update(step, metrics)`` is called after
+    each update (logging). Returns the last update's metrics ({} when resumed already finished).
+    Raises ``NonFiniteLossError`` naming the quantity when a metric is not finite.
+    """
+    if len(rewards.expected) != len(dataset):
+        raise ValueError(f"rewards cover {len(rewards.expected)} transitions, the dataset has {len(dataset)}")
+    rng = np.random.default_rng(seed)
+    torch.manual_seed(seed)
+    path = Path(run_dir) / CHECKPOINT if run_dir is not None else None
+    step = 0
+    if path is not None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        if path.exists():
+            step = load_checkpoint(path, learner, rng)
+    metrics: dict[str, float] = {}
+    progress = _progress(config, step)
+    while step < config.n_updates:
+        indices = dataset.sample_indices(config.batch_size, rng)
+        metrics = learner.update(dataset.batch(indices, rewards(indices, rng)))
+        step += 1
+        bad = [name for name, value in metrics.items() if not math.isfinite(value)]
+        if bad:
+            kept = f"; the last good checkpoint {path} is kept" if path is not None and path.exists() else ""
+            raise NonFiniteLossError(f"non-finite {', '.join(bad)} at update {step} ({metrics}){kept}")
+        if on_update is not None:
+            on_update(step, metrics)
+        if path is not None and (step % config.checkpoint_every == 0 or step == config.n_updates):
+            save_checkpoint(path, step, learner, rng)
+        if progress is not None:
+            progress.update(1)
+    if progress is not None:
+        progress.close()
+    return metrics
+
+
+def _progress(config: TrainConfig, start: int):
+    if not config.progress:
+        return None
+    from tqdm.auto import tqdm
+
+    return tqdm(total=config.n_updates, initial=start, desc="offline updates")
