@@ -41,8 +41,12 @@ class CODAC(ContinuousActorCritic):
         ctx_dim = obs_dim + int(static)
         with torch.random.fork_rng():
             torch.manual_seed(seed)
-            critic = QuantileEnsemble(config.n_critics, ctx_dim + act_dim, 1, config.hidden, config.layer_norm)
-            actor = TanhGaussianActor(ctx_dim, act_dim, config.hidden, list(action_low), list(action_high))
+            critic = QuantileEnsemble(
+                config.n_critics, ctx_dim + act_dim, 1, config.hidden, config.layer_norm, config.bf16_matmuls
+            )
+            actor = TanhGaussianActor(
+                ctx_dim, act_dim, config.hidden, list(action_low), list(action_high), config.bf16_matmuls
+            )
         super().__init__(critic, actor, config, ThresholdScaler(*threshold_range) if static else None)
 
     def critic_losses(self, batch: TransitionBatch, ctx: Contexts, samples: PolicySamples):
@@ -55,12 +59,10 @@ class CODAC(ContinuousActorCritic):
         taus = torch.rand(n_data, cfg.n_quantiles)
         xi = torch.rand(n_data, 1)  # the fraction of the conservative penalty, one per state
         n_ood = samples.ood_actions.shape[1]
-        z_data, z_ood = self.critic.forward_many(
-            [
-                (self.critic_inputs(ctx.now, batch.actions), torch.cat([taus, xi], dim=1)),  # (E, B, N + 1)
-                (self.critic_inputs(ctx.now, samples.ood_actions), xi.repeat_interleave(n_ood, dim=0)),  # (E, B*3K, 1)
-            ]
-        )
+        # Two calls, not one on concatenated rows: activations stay under 32 MB, glibc's largest mmap threshold,
+        # above which every update page-faults its buffers in afresh (measured several times slower per element).
+        z_data = self.critic(self.critic_inputs(ctx.now, batch.actions), torch.cat([taus, xi], dim=1))  # (E, B, N+1)
+        z_ood = self.critic(self.critic_inputs(ctx.now, samples.ood_actions), xi.repeat_interleave(n_ood, dim=0))
         members = z_data.shape[0]
         td_loss = members * quantile_huber_loss(
             z_data[..., :-1], target.expand(members, -1, -1), taus.expand(members, -1, -1), cfg.kappa

@@ -50,6 +50,9 @@ class CQLConfig:
     """Adam learning rate of SAC's log entropy temperature (continuous actions only)."""
     backup_entropy: bool = False
     """Subtract ``alpha * log pi(a'|s')`` in the TD target (SAC-style soft backup)."""
+    bf16_matmuls: bool = False
+    """Run the networks' matmuls in bfloat16 under ``torch.autocast`` (CPUs with AMX, GPU tensor cores); network
+    outputs, losses, targets, weights and optimiser state stay float32. About 3 significant digits per output."""
 
     def __post_init__(self):
         _check_positive(

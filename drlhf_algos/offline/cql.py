@@ -18,8 +18,12 @@ class CQL(ContinuousActorCritic):
     def __init__(self, obs_dim: int, act_dim: int, action_low, action_high, config: CQLConfig, seed: int = 0):
         with torch.random.fork_rng():
             torch.manual_seed(seed)
-            critic = EnsembleMLP(config.n_critics, obs_dim + act_dim, 1, config.hidden, config.layer_norm)
-            actor = TanhGaussianActor(obs_dim, act_dim, config.hidden, list(action_low), list(action_high))
+            critic = EnsembleMLP(
+                config.n_critics, obs_dim + act_dim, 1, config.hidden, config.layer_norm, config.bf16_matmuls
+            )
+            actor = TanhGaussianActor(
+                obs_dim, act_dim, config.hidden, list(action_low), list(action_high), config.bf16_matmuls
+            )
         super().__init__(critic, actor, config)
 
     def _q(self, critic, rows: torch.Tensor) -> torch.Tensor:

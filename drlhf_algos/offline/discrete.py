@@ -70,7 +70,9 @@ class DiscreteCQL(_DiscreteLearner):
     def __init__(self, obs_dim: int, n_actions: int, config: CQLConfig, seed: int = 0):
         with torch.random.fork_rng():
             torch.manual_seed(seed)
-            critic = EnsembleMLP(config.n_critics, obs_dim, n_actions, config.hidden, config.layer_norm)
+            critic = EnsembleMLP(
+                config.n_critics, obs_dim, n_actions, config.hidden, config.layer_norm, config.bf16_matmuls
+            )
         super().__init__(critic, config)
 
     def critic_losses(self, batch: TransitionBatch) -> tuple[torch.Tensor, torch.Tensor]:
@@ -101,7 +103,12 @@ class DiscreteCODAC(_DiscreteLearner):
         with torch.random.fork_rng():
             torch.manual_seed(seed)
             critic = QuantileEnsemble(
-                config.n_critics, obs_dim + int(static), n_actions, config.hidden, config.layer_norm
+                config.n_critics,
+                obs_dim + int(static),
+                n_actions,
+                config.hidden,
+                config.layer_norm,
+                config.bf16_matmuls,
             )
         super().__init__(critic, config)
         self.scaler = ThresholdScaler(*threshold_range) if static else None
@@ -122,9 +129,8 @@ class DiscreteCODAC(_DiscreteLearner):
         with torch.no_grad():
             shape = (n_data, cfg.n_quantiles)
             select_taus = cvar_fractions(shape, cfg.cvar_alpha) if cfg.objective == "cvar" else torch.rand(shape)
-            z_select, z_next = self.target_critic.forward_many(
-                [(nxt, select_taus), (nxt, torch.rand(n_data, cfg.n_target_quantiles))]
-            )
+            z_select = self.target_critic(nxt, select_taus)  # (E, B, N, A)
+            z_next = self.target_critic(nxt, torch.rand(n_data, cfg.n_target_quantiles))  # (E, B, M, A)
             best = self._target_actions(z_select.amin(0), next_q)  # (B,)
             z_next = z_next.amin(0).gather(-1, best.view(-1, 1, 1).expand(-1, z_next.shape[2], 1)).squeeze(-1)
             target = batch.rewards.unsqueeze(-1) + cfg.gamma * (1 - batch.terminals).unsqueeze(-1) * z_next  # (B, M)

@@ -47,6 +47,11 @@ class EnsembleLayerNorm(nn.Module):
         return torch.addcmul(self.bias, F.layer_norm(x, x.shape[-1:]), self.weight)
 
 
+def _matmul_precision(x: torch.Tensor, bf16: bool):
+    """bfloat16 matmuls under autocast (CPU AMX, GPU tensor cores) when asked; callers return float32."""
+    return torch.autocast(device_type=x.device.type, dtype=torch.bfloat16, enabled=bf16)
+
+
 def _ensemble_stack(n_members: int, sizes: list[int], layer_norm: bool, last_activation: bool) -> nn.Sequential:
     layers: list[nn.Module] = []
     for i, (fan_in, fan_out) in enumerate(zip(sizes[:-1], sizes[1:], strict=True)):
@@ -54,22 +59,32 @@ def _ensemble_stack(n_members: int, sizes: list[int], layer_norm: bool, last_act
         if i < len(sizes) - 2 or last_activation:
             if layer_norm:
                 layers.append(EnsembleLayerNorm(n_members, fan_out))
-            layers.append(nn.ReLU())
+            layers.append(nn.ReLU(inplace=True))  # safe: no backward here needs the pre-ReLU output
     return nn.Sequential(*layers)
 
 
 class EnsembleMLP(nn.Module):
     """``E`` MLPs ``in_dim -> hidden... -> out_dim`` run together; output (E, B, out_dim)."""
 
-    def __init__(self, n_members: int, in_dim: int, out_dim: int, hidden: tuple[int, ...], layer_norm: bool = False):
+    def __init__(
+        self,
+        n_members: int,
+        in_dim: int,
+        out_dim: int,
+        hidden: tuple[int, ...],
+        layer_norm: bool = False,
+        bf16: bool = False,
+    ):
         super().__init__()
+        self.bf16 = bf16
         self.spec = dict(
-            n_members=n_members, in_dim=in_dim, out_dim=out_dim, hidden=list(hidden), layer_norm=layer_norm
+            n_members=n_members, in_dim=in_dim, out_dim=out_dim, hidden=list(hidden), layer_norm=layer_norm, bf16=bf16
         )
         self.net = _ensemble_stack(n_members, [in_dim, *hidden, out_dim], layer_norm, last_activation=False)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self.net(x)
+        with _matmul_precision(x, self.bf16):
+            return self.net(x).float()
 
 
 class QuantileEnsemble(nn.Module):
@@ -81,12 +96,21 @@ class QuantileEnsemble(nn.Module):
     layers to ``out_dim`` values (1 for continuous critics, one per action for discrete ones).
     """
 
-    def __init__(self, n_members: int, in_dim: int, out_dim: int, hidden: tuple[int, ...], layer_norm: bool = True):
+    def __init__(
+        self,
+        n_members: int,
+        in_dim: int,
+        out_dim: int,
+        hidden: tuple[int, ...],
+        layer_norm: bool = True,
+        bf16: bool = False,
+    ):
         super().__init__()
+        self.bf16 = bf16
         if len(hidden) < 2:
             raise ValueError(f"hidden must have at least 2 layers for a quantile critic, got {hidden}")
         self.spec = dict(
-            n_members=n_members, in_dim=in_dim, out_dim=out_dim, hidden=list(hidden), layer_norm=layer_norm
+            n_members=n_members, in_dim=in_dim, out_dim=out_dim, hidden=list(hidden), layer_norm=layer_norm, bf16=bf16
         )
         self.n_members, self.out_dim = n_members, out_dim
         self.base = _ensemble_stack(n_members, [in_dim, hidden[0]], layer_norm, last_activation=True)
@@ -96,40 +120,49 @@ class QuantileEnsemble(nn.Module):
 
     def forward(self, x: torch.Tensor, taus: torch.Tensor) -> torch.Tensor:
         """x (B, in_dim), taus (B, N) -> quantiles (E, B, N, out_dim); out_dim is squeezed when it is 1."""
-        return self.forward_many([(x, taus)])[0]
+        batch, n_taus = taus.shape
+        assert x.shape[0] == batch, f"x has {x.shape[0]} rows, taus {batch}"
+        with _matmul_precision(x, self.bf16):
+            return self._forward(x, taus, batch, n_taus).float()
 
-    def forward_many(self, pairs: list[tuple[torch.Tensor, torch.Tensor]]) -> list[torch.Tensor]:
-        """Several ``(x_i, taus_i)`` groups with different N_i through one pass of each layer."""
-        for x, taus in pairs:
-            assert x.shape[0] == taus.shape[0] and taus.dim() == 2, f"x {tuple(x.shape)}, taus {tuple(taus.shape)}"
-        state = self.base(torch.cat([x for x, _ in pairs]))  # (E, sum B_i, H)
-        cosines = torch.cos(torch.cat([taus.reshape(-1, 1) for _, taus in pairs]) * self.cosine_freqs)
-        tau = self.tau_embed(cosines)  # (E, sum B_i N_i, H)
-        states = state.split([x.shape[0] for x, _ in pairs], dim=1)
-        taus_emb = tau.split([t.numel() for _, t in pairs], dim=1)
-        merged = [
-            (s.unsqueeze(2) * e.view(self.n_members, *t.shape, -1)).flatten(1, 2)  # (E, B_i * N_i, H)
-            for s, e, (_, t) in zip(states, taus_emb, pairs, strict=True)
-        ]
-        out = self.head(torch.cat(merged, dim=1)).split([t.numel() for _, t in pairs], dim=1)
-        shaped = [o.view(self.n_members, *t.shape, self.out_dim) for o, (_, t) in zip(out, pairs, strict=True)]
-        return [o.squeeze(-1) if self.out_dim == 1 else o for o in shaped]
+    def _forward(self, x: torch.Tensor, taus: torch.Tensor, batch: int, n_taus: int) -> torch.Tensor:
+        state = self.base(x)  # (E, B, H)
+        cosines = torch.cos(taus.reshape(-1, 1) * self.cosine_freqs)  # (B*N, 64)
+        tau = self.tau_embed(cosines).view(self.n_members, batch, n_taus, -1)  # (E, B, N, H)
+        merged = (state.unsqueeze(2) * tau).view(self.n_members, batch * n_taus, -1)  # (E, B*N, H)
+        out = self.head(merged).view(self.n_members, batch, n_taus, self.out_dim)
+        return out.squeeze(-1) if self.out_dim == 1 else out
 
 
 class TanhGaussianActor(nn.Module):
     """SAC actor: a tanh-squashed Gaussian, rescaled from (-1, 1) to the action box ``[low, high]``."""
 
-    def __init__(self, obs_dim: int, act_dim: int, hidden: tuple[int, ...], low: list[float], high: list[float]):
+    def __init__(
+        self,
+        obs_dim: int,
+        act_dim: int,
+        hidden: tuple[int, ...],
+        low: list[float],
+        high: list[float],
+        bf16: bool = False,
+    ):
         super().__init__()
-        self.spec = dict(obs_dim=obs_dim, act_dim=act_dim, hidden=list(hidden), low=list(low), high=list(high))
+        self.bf16 = bf16
+        self.spec = dict(
+            obs_dim=obs_dim, act_dim=act_dim, hidden=list(hidden), low=list(low), high=list(high), bf16=bf16
+        )
         self.trunk = _ensemble_stack(1, [obs_dim, *hidden], layer_norm=False, last_activation=True)
         self.mean_and_log_std = EnsembleLinear(1, hidden[-1], 2 * act_dim)
         low_t, high_t = torch.tensor(low, dtype=torch.float32), torch.tensor(high, dtype=torch.float32)
         self.register_buffer("scale", (high_t - low_t) / 2)
         self.register_buffer("offset", (high_t + low_t) / 2)
 
+    def _mean_and_log_std(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        with _matmul_precision(obs, self.bf16):
+            return self.mean_and_log_std(self.trunk(obs))[0].float().chunk(2, dim=-1)  # (B, act_dim) each
+
     def distribution(self, obs: torch.Tensor) -> TransformedDistribution:
-        mean, log_std = self.mean_and_log_std(self.trunk(obs))[0].chunk(2, dim=-1)  # (B, act_dim) each
+        mean, log_std = self._mean_and_log_std(obs)
         base = Normal(mean, log_std.clamp(-5.0, 2.0).exp())
         return TransformedDistribution(base, [TanhTransform(cache_size=1)])
 
@@ -141,7 +174,7 @@ class TanhGaussianActor(nn.Module):
         return squashed * self.scale + self.offset, log_prob
 
     def deterministic(self, obs: torch.Tensor) -> torch.Tensor:
-        mean = self.mean_and_log_std(self.trunk(obs))[0].chunk(2, dim=-1)[0]
+        mean = self._mean_and_log_std(obs)[0]
         return torch.tanh(mean) * self.scale + self.offset
 
 

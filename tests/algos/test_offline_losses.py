@@ -121,10 +121,27 @@ def test_ensemble_mlp_equals_a_loop_over_members():
         assert torch.allclose(out[m], h, atol=1e-5)
 
 
-def test_quantile_ensemble_forward_many_equals_separate_calls():
+def test_quantile_ensemble_members_are_independent_and_fractions_per_row():
     torch.manual_seed(0)
     net = QuantileEnsemble(2, 3, 4, (16, 16))
-    x1, t1, x2, t2 = torch.randn(5, 3), torch.rand(5, 7), torch.randn(2, 3), torch.rand(2, 1)
-    many = net.forward_many([(x1, t1), (x2, t2)])
-    assert many[0].shape == (2, 5, 7, 4) and many[1].shape == (2, 2, 1, 4)
-    assert torch.allclose(many[0], net(x1, t1), atol=1e-6) and torch.allclose(many[1], net(x2, t2), atol=1e-6)
+    x, taus = torch.randn(5, 3), torch.rand(5, 7)
+    out = net(x, taus)
+    assert out.shape == (2, 5, 7, 4)
+    assert torch.allclose(net(x[:2], taus[:2, :3]), out[:, :2, :3], atol=1e-6)  # rows and fractions don't mix
+    with torch.no_grad():
+        net.head[-1].weight[1].zero_()
+        net.head[-1].bias[1].fill_(3.0)
+    changed = net(x, taus)
+    assert torch.allclose(changed[0], out[0]) and torch.all(changed[1] == 3.0)
+
+
+def test_bf16_matmuls_stay_close_to_float32_and_return_float32():
+    torch.manual_seed(0)
+    exact = QuantileEnsemble(2, 6, 3, (64, 64))
+    fast = QuantileEnsemble(2, 6, 3, (64, 64), bf16=True)
+    fast.load_state_dict(exact.state_dict())
+    x, taus = torch.randn(32, 6), torch.rand(32, 8)
+    reference, approx = exact(x, taus), fast(x, taus)
+    assert approx.dtype == torch.float32 and reference.dtype == torch.float32
+    assert not torch.equal(approx, reference)  # bf16 really ran
+    assert torch.allclose(approx, reference, atol=0.05 * reference.abs().max().item())
