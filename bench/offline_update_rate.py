@@ -10,7 +10,8 @@ are counted with ``torch.utils.flop_counter`` and compared with 2048x2048 matmul
 for the opt-in ``bf16_matmuls``) measured in the same process. Runs alternate (ours, peer, ours, peer, ...) so
 load changes on a shared machine hit both; medians are printed. The last line is a ratio (fp32 vs fp32).
 
-Run: ``PYTHONPATH=. python bench/offline_update_rate.py [--seconds 6] [--rounds 3]``.
+Run: ``PYTHONPATH=. python bench/offline_update_rate.py [--seconds 6] [--rounds 3] [--batch 256 --width 256
+--quantiles 32]``.
 d3rlpy is measured only if importable (``pip install d3rlpy`` pins gymnasium 1.0; install it into a separate
 directory on PYTHONPATH if your environment must keep a newer gymnasium).
 """
@@ -263,7 +264,13 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=6.0, help="timed seconds per run")
     parser.add_argument("--rounds", type=int, default=3, help="alternating rounds of all contenders")
+    parser.add_argument("--batch", type=int, default=BATCH, help="transitions per update")
+    parser.add_argument("--width", type=int, default=HIDDEN[0], help="hidden width (3 layers)")
+    parser.add_argument("--quantiles", type=int, default=N_TAU, help="CODAC fractions (and target fractions)")
     args = parser.parse_args()
+    global BATCH, HIDDEN, N_TAU  # the peers read the shapes from these module constants
+    BATCH, HIDDEN, N_TAU = args.batch, (args.width,) * 3, args.quantiles
+    print(f"batch {BATCH}, hidden {HIDDEN}, {K} sampled actions per source, {N_TAU} quantiles, 1 torch thread")
     torch.set_num_threads(1)
     torch.manual_seed(0)
     rng = np.random.default_rng(0)

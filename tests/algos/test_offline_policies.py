@@ -185,3 +185,11 @@ def test_static_cvar_reward_fn_replaces_observe_reward(discrete_data):
     _, q0 = policy.predict(obs, episode_start=np.array([True, True]))
     _, q1 = policy.predict(obs, episode_start=np.array([False, True]))
     assert q1[0] == pytest.approx((q0[0] + 2.0) / GAMMA) and q1[1] == pytest.approx(q0[1])
+
+
+def test_parallel_evaluation_of_a_torch_policy_equals_serial(discrete_data):
+    policy = _learned(DISCRETE["static"], discrete_data)
+    serial = evaluate(policy, Corridor, n_episodes=6, seed=2)
+    parallel = evaluate(policy, Corridor, n_episodes=6, seed=2, n_workers=2)
+    assert np.array_equal(serial.episode_rewards, parallel.episode_rewards)
+    assert np.array_equal(serial.episode_lengths, parallel.episode_lengths)
