@@ -261,6 +261,7 @@ def matmul_peak(dtype=torch.float32, size: int = 2048, repeats: int = 10) -> flo
 
 
 def main():
+    global BATCH, HIDDEN, N_TAU  # the peers read the shapes from these module constants
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=6.0, help="timed seconds per run")
     parser.add_argument("--rounds", type=int, default=3, help="alternating rounds of all contenders")
@@ -268,7 +269,6 @@ def main():
     parser.add_argument("--width", type=int, default=HIDDEN[0], help="hidden width (3 layers)")
     parser.add_argument("--quantiles", type=int, default=N_TAU, help="CODAC fractions (and target fractions)")
     args = parser.parse_args()
-    global BATCH, HIDDEN, N_TAU  # the peers read the shapes from these module constants
     BATCH, HIDDEN, N_TAU = args.batch, (args.width,) * 3, args.quantiles
     print(f"batch {BATCH}, hidden {HIDDEN}, {K} sampled actions per source, {N_TAU} quantiles, 1 torch thread")
     torch.set_num_threads(1)

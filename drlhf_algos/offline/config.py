@@ -142,7 +142,7 @@ def _check_range(config, name: str, low: float, high: float) -> None:
 
 CQL_PAPER = CQLConfig()
 CQL_QUICK = CQLConfig(hidden=(128, 128), actor_lr=1e-4)
-CODAC_PAPER = CODACConfig(objective="static_cvar")
+CODAC_PAPER = CODACConfig(objective="static_cvar", lagrange=True)
 CODAC_QUICK = CODACConfig(
     hidden=(128, 128), n_quantiles=16, n_target_quantiles=16, actor_lr=1e-4, objective="static_cvar"
 )

@@ -7,8 +7,10 @@ plain tensors and numbers (``torch.load(weights_only=True)``).
 ``StaticCVaRPolicy`` is stateful: it carries the threshold q of every env and needs each step's reward for
 ``q <- (q - r) / gamma``. Two ways to give it: call ``observe_reward(r)`` after each ``env.step`` (``evaluate``
 does; with SB3 pass ``callback=policy.sb3_callback`` to ``evaluate_policy``), or build it with
-``reward_fn(obs, actions) -> rewards`` (e.g. a learned reward model's mean, so that q tracks the rewards the
-critic was trained on), which it then applies itself. It raises if neither happened between two steps.
+``reward_fn(obs, actions) -> rewards`` (e.g. a learned reward model's mean), which it then applies itself and
+``observe_reward`` is ignored. Use ``reward_fn`` whenever the critic was trained on learned rewards: q must move
+by rewards on the scale Z was learned on, not by the env's true rewards. It raises if no reward arrived between
+two steps.
 """
 
 from __future__ import annotations
@@ -143,7 +145,15 @@ class StaticCVaRPolicy(_Policy):
         self._last: tuple[np.ndarray, np.ndarray] | None = None
 
     def observe_reward(self, reward, env_index: int | None = None) -> None:
-        """Apply ``q <- (q - r) / gamma`` for the reward of the last step (all envs, or one)."""
+        """Apply ``q <- (q - r) / gamma`` for the reward of the last step (all envs, or one).
+
+        Ignored when the policy has a ``reward_fn``: q then follows the rewards the critic was trained on.
+        """
+        if self.reward_fn is not None:
+            return
+        self._update_threshold(reward, env_index)
+
+    def _update_threshold(self, reward, env_index) -> None:
         if self.threshold is None:
             raise RuntimeError("observe_reward called before the first predict")
         where = slice(None) if env_index is None else env_index
@@ -206,7 +216,7 @@ class StaticCVaRPolicy(_Policy):
         pending = continuing & self._awaiting
         if pending.any():
             obs, actions = self._last
-            self.observe_reward(np.asarray(self.reward_fn(obs, actions))[pending], env_index=np.flatnonzero(pending))
+            self._update_threshold(np.asarray(self.reward_fn(obs, actions))[pending], np.flatnonzero(pending))
 
 
 def load_policy(path: str | os.PathLike):

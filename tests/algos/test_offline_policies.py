@@ -183,6 +183,7 @@ def test_static_cvar_reward_fn_replaces_observe_reward(discrete_data):
     )
     obs = np.eye(4, dtype=np.float32)[[0, 1]]
     _, q0 = policy.predict(obs, episode_start=np.array([True, True]))
+    policy.observe_reward(np.array([100.0, 100.0]))  # env rewards are ignored: q follows reward_fn
     _, q1 = policy.predict(obs, episode_start=np.array([False, True]))
     assert q1[0] == pytest.approx((q0[0] + 2.0) / GAMMA) and q1[1] == pytest.approx(q0[1])
 
