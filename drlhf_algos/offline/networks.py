@@ -44,7 +44,12 @@ class EnsembleLayerNorm(nn.Module):
         self.bias = nn.Parameter(torch.zeros(n_members, 1, features))
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:  # (E, B, F)
-        return torch.addcmul(self.bias, F.layer_norm(x, x.shape[-1:]), self.weight)
+        # One fused layer_norm kernel per member: torch has no LayerNorm with a per-member affine, and the unfused
+        # form (normalise, then addcmul) costs more in its backward than these E calls (measured: CODAC update
+        # 10-15% faster at E = 2).
+        shape = x.shape[-1:]
+        members = zip(x.unbind(0), self.weight.unbind(0), self.bias.unbind(0), strict=True)
+        return torch.stack([F.layer_norm(xm, shape, w[0], b[0]) for xm, w, b in members])
 
 
 def _matmul_precision(x: torch.Tensor, bf16: bool):
