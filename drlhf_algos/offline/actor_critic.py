@@ -42,16 +42,24 @@ class ContinuousActorCritic:
     """Networks and optimisers in, ``update(batch) -> dict`` out; ``state_dict``/``load_state_dict``."""
 
     def __init__(
-        self, critic: nn.Module, actor: TanhGaussianActor, config: CQLConfig, scaler: ThresholdScaler | None = None
+        self,
+        critic: nn.Module,
+        actor: TanhGaussianActor,
+        config: CQLConfig,
+        scaler: ThresholdScaler | None = None,
+        device: str | torch.device = "cpu",
     ):
-        self.config, self.critic, self.actor, self.scaler = config, critic, actor, scaler
+        self.device = torch.device(device)
+        critic, actor = critic.to(self.device), actor.to(self.device)
+        self.config, self.critic, self.actor = config, critic, actor
+        self.scaler = scaler.to(self.device) if scaler is not None else None
         self.target_critic = copy.deepcopy(critic).requires_grad_(False)
         self.critic_optimizer = torch.optim.Adam(critic.parameters(), lr=config.critic_lr)
         self.actor_optimizer = torch.optim.Adam(actor.parameters(), lr=config.actor_lr)
         act_dim = actor.spec["act_dim"]
-        self.temperature = EntropyTemperature(target_entropy=-float(act_dim), lr=config.alpha_lr)
+        self.temperature = EntropyTemperature(target_entropy=-float(act_dim), lr=config.alpha_lr, device=self.device)
         self.lagrange = (
-            LagrangeMultiplier(config.lagrange_threshold, config.lagrange_lr, config.lagrange_max)
+            LagrangeMultiplier(config.lagrange_threshold, config.lagrange_lr, config.lagrange_max, device=self.device)
             if config.lagrange
             else None
         )
@@ -79,7 +87,7 @@ class ContinuousActorCritic:
                 penalty.mean(),
                 actor_loss,
                 self.temperature.value,
-                self.lagrange.value if self.lagrange else torch.tensor(1.0),
+                self.lagrange.value if self.lagrange else torch.ones((), device=self.device),
             ]
         ).tolist()
         return dict(
@@ -125,8 +133,8 @@ class ContinuousActorCritic:
         actions, log_prob = self.actor(torch.cat([ctx.now, ctx.next]).repeat_interleave(k, dim=0))
         actions, log_prob = actions.view(2, batch, k, -1), log_prob.view(2, batch, k)
         scale, offset = self.actor.scale, self.actor.offset
-        uniform = (2 * torch.rand(batch, k, actions.shape[-1]) - 1) * scale + offset
-        log_uniform = torch.full((batch, k), self.uniform_log_density)
+        uniform = (2 * torch.rand(batch, k, actions.shape[-1], device=self.device) - 1) * scale + offset
+        log_uniform = torch.full((batch, k), self.uniform_log_density, device=self.device)
         return PolicySamples(
             ood_actions=torch.cat([uniform, actions[0], actions[1]], dim=1),
             log_density=torch.cat([log_uniform, log_prob[0], log_prob[1]], dim=1),

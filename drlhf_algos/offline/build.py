@@ -22,6 +22,7 @@ def make_learner(
     action_low=None,
     action_high=None,
     n_actions: int | None = None,
+    device: str = "cpu",
 ):
     """CQL / CODAC for continuous actions (box ``[action_low, action_high]``, default [-1, 1]) or their discrete
     variants (``n_actions`` defaults to the largest action in the data + 1). For static CVaR without a
@@ -33,8 +34,8 @@ def make_learner(
     if dataset.discrete:
         n_actions = n_actions or dataset.action_dim
         if is_codac:
-            return DiscreteCODAC(dataset.obs_dim, n_actions, config, seed, threshold_range)
-        return DiscreteCQL(dataset.obs_dim, n_actions, config, seed)
+            return DiscreteCODAC(dataset.obs_dim, n_actions, config, seed, threshold_range, device)
+        return DiscreteCQL(dataset.obs_dim, n_actions, config, seed, device)
     act_dim = dataset.action_dim
     low = np.full(act_dim, -1.0) if action_low is None else np.broadcast_to(action_low, (act_dim,))
     high = np.full(act_dim, 1.0) if action_high is None else np.broadcast_to(action_high, (act_dim,))
@@ -42,8 +43,8 @@ def make_learner(
         raise ValueError(f"action_low must be below action_high, got {low} and {high}")
     low, high = low.astype(float).tolist(), high.astype(float).tolist()
     if is_codac:
-        return CODAC(dataset.obs_dim, act_dim, low, high, config, seed, threshold_range)
-    return CQL(dataset.obs_dim, act_dim, low, high, config, seed)
+        return CODAC(dataset.obs_dim, act_dim, low, high, config, seed, threshold_range, device)
+    return CQL(dataset.obs_dim, act_dim, low, high, config, seed, device)
 
 
 def learned_policy(learner, reward_fn=None):

@@ -33,6 +33,7 @@ class CODAC(ContinuousActorCritic):
         config: CODACConfig,
         seed: int = 0,
         threshold_range: tuple[float, float] | None = None,
+        device: str | torch.device = "cpu",
     ):
         static = config.objective == "static_cvar"
         threshold_range = threshold_range or config.threshold_range
@@ -47,17 +48,17 @@ class CODAC(ContinuousActorCritic):
             actor = TanhGaussianActor(
                 ctx_dim, act_dim, config.hidden, list(action_low), list(action_high), config.bf16_matmuls
             )
-        super().__init__(critic, actor, config, ThresholdScaler(*threshold_range) if static else None)
+        super().__init__(critic, actor, config, ThresholdScaler(*threshold_range) if static else None, device)
 
     def critic_losses(self, batch: TransitionBatch, ctx: Contexts, samples: PolicySamples):
         cfg, n_data = self.config, batch.rewards.shape[0]
         with torch.no_grad():
-            target_taus = torch.rand(n_data, cfg.n_target_quantiles)
+            target_taus = torch.rand(n_data, cfg.n_target_quantiles, device=self.device)
             next_z = self.target_critic(self.critic_inputs(ctx.next, samples.next_action), target_taus)  # (E, B, M)
             not_done = (1 - batch.terminals).unsqueeze(-1)
             target = batch.rewards.unsqueeze(-1) + cfg.gamma * not_done * self._soft_target(next_z, samples)
-        taus = torch.rand(n_data, cfg.n_quantiles)
-        xi = torch.rand(n_data, 1)  # the fraction of the conservative penalty, one per state
+        taus = torch.rand(n_data, cfg.n_quantiles, device=self.device)
+        xi = torch.rand(n_data, 1, device=self.device)  # the fraction of the conservative penalty, one per state
         n_ood = samples.ood_actions.shape[1]
         # Two calls, not one on concatenated rows: activations stay under 32 MB, glibc's largest mmap threshold,
         # above which every update page-faults its buffers in afresh (measured several times slower per element).
@@ -72,6 +73,9 @@ class CODAC(ContinuousActorCritic):
 
     def actor_score(self, ctx_now: torch.Tensor, actions: torch.Tensor, threshold) -> torch.Tensor:
         shape = (actions.shape[0], self.config.n_quantiles)
-        taus = cvar_fractions(shape, self.config.cvar_alpha) if self.config.objective == "cvar" else torch.rand(shape)
+        if self.config.objective == "cvar":
+            taus = cvar_fractions(shape, self.config.cvar_alpha, self.device)
+        else:
+            taus = torch.rand(shape, device=self.device)
         z = self.critic(self.critic_inputs(ctx_now, actions), taus).amin(0)  # (B, N)
         return tie_broken_score(z, threshold) if threshold is not None else z.mean(-1)

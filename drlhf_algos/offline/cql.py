@@ -15,7 +15,9 @@ from .networks import EnsembleMLP, TanhGaussianActor
 class CQL(ContinuousActorCritic):
     """Twin Q critics with the CQL(H) penalty; the actor maximises ``min_E Q(s, a) - alpha log pi(a|s)``."""
 
-    def __init__(self, obs_dim: int, act_dim: int, action_low, action_high, config: CQLConfig, seed: int = 0):
+    def __init__(
+        self, obs_dim: int, act_dim: int, action_low, action_high, config: CQLConfig, seed: int = 0, device="cpu"
+    ):
         with torch.random.fork_rng():
             torch.manual_seed(seed)
             critic = EnsembleMLP(
@@ -24,7 +26,7 @@ class CQL(ContinuousActorCritic):
             actor = TanhGaussianActor(
                 obs_dim, act_dim, config.hidden, list(action_low), list(action_high), config.bf16_matmuls
             )
-        super().__init__(critic, actor, config)
+        super().__init__(critic, actor, config, device=device)
 
     def _q(self, critic, rows: torch.Tensor) -> torch.Tensor:
         return critic(rows).squeeze(-1)  # (E, rows)

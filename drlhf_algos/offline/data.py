@@ -23,6 +23,9 @@ class TransitionBatch(NamedTuple):
     terminals: torch.Tensor  # (B,) float32, 1.0 where the episode terminated (no bootstrap)
     indices: torch.Tensor  # (B,) int64 flat transition indices
 
+    def to(self, device: str | torch.device) -> TransitionBatch:
+        return TransitionBatch(*(t.to(device, non_blocking=True) for t in self))
+
 
 def _as_2d(name: str, array, n: int | None) -> np.ndarray:
     array = np.asarray(array)

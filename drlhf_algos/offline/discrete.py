@@ -21,12 +21,13 @@ from .static_cvar import ThresholdScaler, tie_broken_score
 
 
 class _DiscreteLearner:
-    def __init__(self, critic: torch.nn.Module, config: CQLConfig):
-        self.config, self.critic = config, critic
+    def __init__(self, critic: torch.nn.Module, config: CQLConfig, device: str | torch.device = "cpu"):
+        self.device = torch.device(device)
+        self.config, self.critic = config, critic.to(self.device)
         self.target_critic = copy.deepcopy(critic).requires_grad_(False)
         self.critic_optimizer = torch.optim.Adam(critic.parameters(), lr=config.critic_lr)
         self.lagrange = (
-            LagrangeMultiplier(config.lagrange_threshold, config.lagrange_lr, config.lagrange_max)
+            LagrangeMultiplier(config.lagrange_threshold, config.lagrange_lr, config.lagrange_max, device=self.device)
             if config.lagrange
             else None
         )
@@ -40,7 +41,7 @@ class _DiscreteLearner:
         if self.lagrange:
             self.lagrange.update(penalty.mean())
         soft_update_(self.target_critic, self.critic, self.config.tau)
-        multiplier = self.lagrange.value if self.lagrange else torch.tensor(1.0)
+        multiplier = self.lagrange.value if self.lagrange else torch.ones((), device=self.device)
         td, pen, mult = torch.stack([td_loss, penalty.mean(), multiplier]).tolist()
         return {"critic_td_loss": td, "conservative_penalty": pen, "lagrange_multiplier": mult}
 
@@ -67,13 +68,13 @@ class _DiscreteLearner:
 class DiscreteCQL(_DiscreteLearner):
     """CQL(H) on an ensemble of Q networks ``obs -> Q(obs, .)``; targets ``max_a' min_E Q_target(s', a')``."""
 
-    def __init__(self, obs_dim: int, n_actions: int, config: CQLConfig, seed: int = 0):
+    def __init__(self, obs_dim: int, n_actions: int, config: CQLConfig, seed: int = 0, device="cpu"):
         with torch.random.fork_rng():
             torch.manual_seed(seed)
             critic = EnsembleMLP(
                 config.n_critics, obs_dim, n_actions, config.hidden, config.layer_norm, config.bf16_matmuls
             )
-        super().__init__(critic, config)
+        super().__init__(critic, config, device)
 
     def critic_losses(self, batch: TransitionBatch) -> tuple[torch.Tensor, torch.Tensor]:
         with torch.no_grad():
@@ -95,6 +96,7 @@ class DiscreteCODAC(_DiscreteLearner):
         config: CODACConfig,
         seed: int = 0,
         threshold_range: tuple[float, float] | None = None,
+        device: str | torch.device = "cpu",
     ):
         static = config.objective == "static_cvar"
         threshold_range = threshold_range or config.threshold_range
@@ -110,8 +112,8 @@ class DiscreteCODAC(_DiscreteLearner):
                 config.layer_norm,
                 config.bf16_matmuls,
             )
-        super().__init__(critic, config)
-        self.scaler = ThresholdScaler(*threshold_range) if static else None
+        super().__init__(critic, config, device)
+        self.scaler = ThresholdScaler(*threshold_range).to(self.device) if static else None
 
     def _target_actions(self, z: torch.Tensor, threshold) -> torch.Tensor:
         """Greedy actions (B,) of the objective from target quantiles z (B, N, A)."""
@@ -128,14 +130,19 @@ class DiscreteCODAC(_DiscreteLearner):
             now, nxt = self.scaler.augment(now, q), self.scaler.augment(nxt, next_q)
         with torch.no_grad():
             shape = (n_data, cfg.n_quantiles)
-            select_taus = cvar_fractions(shape, cfg.cvar_alpha) if cfg.objective == "cvar" else torch.rand(shape)
+            if cfg.objective == "cvar":
+                select_taus = cvar_fractions(shape, cfg.cvar_alpha, self.device)
+            else:
+                select_taus = torch.rand(shape, device=self.device)
             z_select = self.target_critic(nxt, select_taus)  # (E, B, N, A)
-            z_next = self.target_critic(nxt, torch.rand(n_data, cfg.n_target_quantiles))  # (E, B, M, A)
+            z_next = self.target_critic(
+                nxt, torch.rand(n_data, cfg.n_target_quantiles, device=self.device)
+            )  # (E, B, M, A)
             best = self._target_actions(z_select.amin(0), next_q)  # (B,)
             z_next = z_next.amin(0).gather(-1, best.view(-1, 1, 1).expand(-1, z_next.shape[2], 1)).squeeze(-1)
             target = batch.rewards.unsqueeze(-1) + cfg.gamma * (1 - batch.terminals).unsqueeze(-1) * z_next  # (B, M)
-        taus = torch.rand(n_data, cfg.n_quantiles)
-        z = self.critic(now, torch.cat([taus, torch.rand(n_data, 1)], dim=1))  # (E, B, N + 1, A)
+        taus = torch.rand(n_data, cfg.n_quantiles, device=self.device)
+        z = self.critic(now, torch.cat([taus, torch.rand(n_data, 1, device=self.device)], dim=1))  # (E, B, N + 1, A)
         members = z.shape[0]
         index = batch.actions.view(1, -1, 1, 1).expand(members, -1, z.shape[2], 1)
         z_data = z.gather(-1, index).squeeze(-1)  # (E, B, N + 1)

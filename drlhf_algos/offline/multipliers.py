@@ -10,8 +10,8 @@ from .losses import entropy_temperature_loss, lagrange_multiplier_loss
 
 
 class _LogScalar:
-    def __init__(self, initial: float, lr: float):
-        self.log_value = torch.tensor(math.log(initial), requires_grad=True)
+    def __init__(self, initial: float, lr: float, device: str | torch.device = "cpu"):
+        self.log_value = torch.tensor(math.log(initial), device=device, requires_grad=True)
         self.optimizer = torch.optim.Adam([self.log_value], lr=lr)
 
     @property
@@ -35,8 +35,8 @@ class _LogScalar:
 class EntropyTemperature(_LogScalar):
     """SAC's alpha, tuned so that the policy entropy approaches ``target_entropy`` (default -act_dim)."""
 
-    def __init__(self, target_entropy: float, lr: float, initial: float = 1.0):
-        super().__init__(initial, lr)
+    def __init__(self, target_entropy: float, lr: float, initial: float = 1.0, device: str | torch.device = "cpu"):
+        super().__init__(initial, lr, device)
         self.target_entropy = target_entropy
 
     def update(self, log_prob: torch.Tensor) -> None:
@@ -51,8 +51,10 @@ class LagrangeMultiplier(_LogScalar):
     come back down; projection keeps it bounded and responsive.
     """
 
-    def __init__(self, threshold: float, lr: float, maximum: float, initial: float = 1.0):
-        super().__init__(min(initial, maximum), lr)
+    def __init__(
+        self, threshold: float, lr: float, maximum: float, initial: float = 1.0, device: str | torch.device = "cpu"
+    ):
+        super().__init__(min(initial, maximum), lr, device)
         self.threshold, self.log_maximum = threshold, math.log(maximum)
 
     def update(self, penalty: torch.Tensor) -> None:

@@ -28,12 +28,12 @@ from .static_cvar import ThresholdScaler, best_initial_threshold, discrete_stati
 FORMAT = "drlhf_algos.offline.policy/1"
 
 
-def _batch(obs) -> tuple[torch.Tensor, bool]:
+def _batch(obs, device: torch.device) -> tuple[torch.Tensor, bool]:
     if isinstance(obs, dict):
         raise TypeError("policies take flat observations: wrap the env in gymnasium.wrappers.FlattenObservation")
     array = np.asarray(obs, dtype=np.float32)
     single = array.ndim == 1
-    return torch.from_numpy(np.atleast_2d(array)), single
+    return torch.from_numpy(np.atleast_2d(array)).to(device), single
 
 
 def midpoint_fractions(n: int, alpha: float = 1.0) -> torch.Tensor:
@@ -46,6 +46,10 @@ class _Policy:
 
     def __init__(self, **kwargs):
         self._kwargs = kwargs
+
+    @property
+    def device(self) -> torch.device:
+        return next(getattr(self, self._networks[0]).parameters()).device
 
     def reset(self) -> None:
         """Called at each episode start by collectors; stateless policies ignore it."""
@@ -77,9 +81,9 @@ class ActorPolicy(_Policy):
 
     @torch.no_grad()
     def predict(self, observation, state=None, episode_start=None, deterministic=True):
-        obs, single = _batch(observation)
+        obs, single = _batch(observation, self.device)
         actions = self.actor.deterministic(obs) if deterministic else self.actor(obs)[0]
-        actions = actions.numpy()
+        actions = actions.cpu().numpy()
         return (actions[0] if single else actions), state
 
 
@@ -94,16 +98,16 @@ class DiscreteGreedyPolicy(_Policy):
         super().__init__(objective=objective, cvar_alpha=cvar_alpha, n_quantiles=n_quantiles)
         self.critic = critic.eval()
         alpha = cvar_alpha if objective == "cvar" else 1.0
-        self._fractions = midpoint_fractions(n_quantiles, alpha)
+        self._fractions = midpoint_fractions(n_quantiles, alpha).to(self.device)
 
     @torch.no_grad()
     def predict(self, observation, state=None, episode_start=None, deterministic=True):
-        obs, single = _batch(observation)
+        obs, single = _batch(observation, self.device)
         if self._kwargs["objective"] == "q":
             scores = self.critic(obs).amin(0)  # (B, A)
         else:
             scores = self.critic(obs, self._fractions.expand(obs.shape[0], -1)).amin(0).mean(1)  # (B, N, A) -> (B, A)
-        actions = scores.argmax(-1).numpy()
+        actions = scores.argmax(-1).cpu().numpy()
         return (int(actions[0]) if single else actions), state
 
 
@@ -135,8 +139,8 @@ class StaticCVaRPolicy(_Policy):
             n_threshold_candidates=n_threshold_candidates,
         )
         self.critic, self.actor = critic.eval(), actor.eval() if actor is not None else None
-        self.scaler, self.reward_fn = ThresholdScaler(*threshold_range), reward_fn
-        self._fractions = midpoint_fractions(n_quantiles)
+        self.scaler, self.reward_fn = ThresholdScaler(*threshold_range).to(self.device), reward_fn
+        self._fractions = midpoint_fractions(n_quantiles).to(self.device)
         self.reset()
 
     def reset(self) -> None:
@@ -189,7 +193,7 @@ class StaticCVaRPolicy(_Policy):
 
     @torch.no_grad()
     def predict(self, observation, state=None, episode_start=None, deterministic=True):
-        obs, single = _batch(observation)
+        obs, single = _batch(observation, self.device)
         n = obs.shape[0]
         if self.threshold is None or len(self.threshold) != n:
             self.threshold, self._awaiting = np.zeros(n), np.zeros(n, dtype=bool)
@@ -203,10 +207,12 @@ class StaticCVaRPolicy(_Policy):
                 "callback=policy.sb3_callback to SB3's evaluate_policy, or build it with reward_fn"
             )
         if starts.any():
-            self.threshold[starts] = self.initial_threshold(obs[torch.from_numpy(starts)]).double().numpy()
-        actions = self._act(obs, torch.from_numpy(self.threshold).float(), deterministic).numpy()
+            rows = torch.from_numpy(starts).to(self.device)
+            self.threshold[starts] = self.initial_threshold(obs[rows]).double().cpu().numpy()
+        threshold = torch.from_numpy(self.threshold).float().to(self.device)
+        actions = self._act(obs, threshold, deterministic).cpu().numpy()
         self._awaiting[:] = True
-        self._last = (obs.numpy(), actions)
+        self._last = (obs.cpu().numpy(), actions)
         out = (int(actions[0]) if single else actions) if self.actor is None else (actions[0] if single else actions)
         return out, self.threshold.copy()
 
@@ -219,13 +225,13 @@ class StaticCVaRPolicy(_Policy):
             self._update_threshold(np.asarray(self.reward_fn(obs, actions))[pending], np.flatnonzero(pending))
 
 
-def load_policy(path: str | os.PathLike):
-    """Rebuild a policy saved with ``save`` (``torch.load(weights_only=True)``)."""
-    record = torch.load(path, weights_only=True)
+def load_policy(path: str | os.PathLike, device: str = "cpu"):
+    """Rebuild a policy saved with ``save`` (``torch.load(weights_only=True)``) on ``device``."""
+    record = torch.load(path, weights_only=True, map_location=device)
     if not isinstance(record, dict) or record.get("format") != FORMAT:
         raise ValueError(f"{path} is not a saved drlhf_algos policy ({FORMAT})")
     classes = {cls.__name__: cls for cls in (ActorPolicy, DiscreteGreedyPolicy, StaticCVaRPolicy)}
-    networks = {name: network_from_record(net) for name, net in record["networks"].items()}
+    networks = {name: network_from_record(net).to(device) for name, net in record["networks"].items()}
     kwargs = dict(record["kwargs"])
     if "threshold_range" in kwargs:
         kwargs["threshold_range"] = tuple(kwargs["threshold_range"])

@@ -55,10 +55,10 @@ class ThresholdScaler(torch.nn.Module):
         return float(self.bounds[1])
 
     def sample(self, n: int) -> torch.Tensor:
-        return self.bounds[0] + (self.bounds[1] - self.bounds[0]) * torch.rand(n)
+        return self.bounds[0] + (self.bounds[1] - self.bounds[0]) * torch.rand(n, device=self.bounds.device)
 
     def grid(self, n: int) -> torch.Tensor:
-        return torch.linspace(self.low, self.high, n)
+        return torch.linspace(self.low, self.high, n, device=self.bounds.device)
 
     def augment(self, x: torch.Tensor, threshold: torch.Tensor) -> torch.Tensor:
         """Append the scaled threshold (B,) to x (B, d) -> (B, d + 1)."""

@@ -61,22 +61,20 @@ def _restore_rng(rng: np.random.Generator, plain: dict) -> None:
 
 
 def save_checkpoint(path: Path, step: int, learner: Learner, rng: np.random.Generator) -> None:
-    _write_atomically(
-        {
-            "step": step,
-            "learner": learner.state_dict(),
-            "torch_rng": torch.get_rng_state(),
-            "numpy_rng": _rng_state_plain(rng),
-        },
-        path,
-    )
+    state = {"step": step, "learner": learner.state_dict(), "torch_rng": torch.get_rng_state()}
+    state["numpy_rng"] = _rng_state_plain(rng)
+    if torch.cuda.is_available():
+        state["cuda_rng"] = torch.cuda.get_rng_state_all()
+    _write_atomically(state, path)
 
 
 def load_checkpoint(path: Path, learner: Learner, rng: np.random.Generator) -> int:
     """Restore learner and RNG states from ``path``; returns the step it was written at."""
-    state = torch.load(path, weights_only=True)
+    state = torch.load(path, weights_only=True, map_location=getattr(learner, "device", "cpu"))
     learner.load_state_dict(state["learner"])
-    torch.set_rng_state(state["torch_rng"])
+    torch.set_rng_state(state["torch_rng"].cpu())
+    if "cuda_rng" in state and torch.cuda.is_available():
+        torch.cuda.set_rng_state_all([s.cpu() for s in state["cuda_rng"]])
     _restore_rng(rng, state["numpy_rng"])
     return int(state["step"])
 
@@ -100,7 +98,7 @@ def train(
     if len(rewards.expected) != len(dataset):
         raise ValueError(f"rewards cover {len(rewards.expected)} transitions, the dataset has {len(dataset)}")
     rng = np.random.default_rng(seed)
-    torch.manual_seed(seed)
+    torch.manual_seed(seed)  # seeds the CUDA generators too
     path = Path(run_dir) / CHECKPOINT if run_dir is not None else None
     step = 0
     if path is not None:
@@ -111,7 +109,8 @@ def train(
     progress = _progress(config, step)
     while step < config.n_updates:
         indices = dataset.sample_indices(config.batch_size, rng)
-        metrics = learner.update(dataset.batch(indices, rewards(indices, rng)))
+        batch = dataset.batch(indices, rewards(indices, rng))
+        metrics = learner.update(batch.to(learner.device) if hasattr(learner, "device") else batch)
         step += 1
         bad = [name for name, value in metrics.items() if not math.isfinite(value)]
         if bad:
