@@ -1,6 +1,29 @@
 """Risk-aware offline RLHF: preference data, reward learning, offline RL, evaluation and benchmark.
 
 This package never imports ``risky_envs``: it consumes any dataset in the documented preference schema.
+The top level exports the pipeline's main entry points; each subpackage documents the rest.
 """
 
+from drlhf_algos.evaluation import evaluate
+from drlhf_algos.offline import learned_policy, load_policy, make_learner, train
+from drlhf_algos.preferences import PreferenceData, from_minari, from_npz, from_uni_rlhf
+from drlhf_algos.reward import fit_reward_model, load_model, map_log_strengths, relabel, save_model
+
 __version__ = "0.1.0"
+
+__all__ = [
+    "PreferenceData",
+    "evaluate",
+    "fit_reward_model",
+    "from_minari",
+    "from_npz",
+    "from_uni_rlhf",
+    "learned_policy",
+    "load_model",
+    "load_policy",
+    "make_learner",
+    "map_log_strengths",
+    "relabel",
+    "save_model",
+    "train",
+]
