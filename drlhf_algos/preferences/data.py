@@ -74,6 +74,7 @@ class PreferenceData:
     annotator_specs: tuple = ()  # annotator descriptions ({"name": ..., "params": ...}), index = annotator id
     episode_ids: np.ndarray | None = None  # (E,) int64 source episode ids (e.g. Minari ids); default 0..E-1
     privileged: PrivilegedSignals | None = None  # true rewards/costs: NOT for preference-only methods
+    final_observations: np.ndarray | None = None  # (E, obs_dim) observation after each episode's last step
 
     def __post_init__(self):
         self._validate_transitions()
@@ -112,6 +113,9 @@ class PreferenceData:
             value = getattr(self, name)
             if value.shape != (n,) or value.dtype != np.bool_:
                 _fail(name, f"expected a bool array of shape ({n},), got {value.dtype} {value.shape}")
+        final = self.final_observations
+        if final is not None and (np.shape(final) != (self.num_episodes, obs.shape[1]) or not np.isfinite(final).all()):
+            _fail("final_observations", f"expected finite (E, obs_dim) = {(self.num_episodes, obs.shape[1])}")
         if self.episode_ids is not None:
             _check_int_array("episode_ids", self.episode_ids, (self.num_episodes,))
             if np.any(np.diff(self.episode_ids) <= 0):
@@ -184,6 +188,16 @@ class PreferenceData:
     def episode_offsets(self) -> np.ndarray:
         """(E + 1,) int64 flat index of each episode's first step, then N."""
         return np.concatenate([[0], np.cumsum(self.episode_lengths)]).astype(np.int64)
+
+    def next_observations(self) -> np.ndarray:
+        """(N, obs_dim) observation after each step: the next step's, or the episode's final observation."""
+        if self.final_observations is None:
+            _fail("final_observations", "needed for next observations (offline RL) but the source gave none")
+        next_obs = np.empty_like(self.observations)
+        next_obs[:-1] = self.observations[1:]
+        last = self.episode_offsets[1:] - 1
+        next_obs[last] = self.final_observations
+        return next_obs
 
     @functools.cached_property
     def segments(self) -> SegmentIndex:

@@ -89,9 +89,11 @@ def _preference_metadata(metadata: dict, dataset_id: str) -> tuple[str, str, tup
 
 
 def _read_episodes(dataset, ids: np.ndarray) -> dict[str, np.ndarray]:
-    obs, actions, lengths, terms, truncs, rewards, costs = [], [], [], [], [], [], []
+    obs, final, actions, lengths, terms, truncs, rewards, costs = [], [], [], [], [], [], [], []
     for episode in dataset.iterate_episodes(ids.tolist()):
-        obs.append(_flatten_observations(dataset.observation_space, episode.observations)[:-1])
+        flat = _flatten_observations(dataset.observation_space, episode.observations)
+        obs.append(flat[:-1])
+        final.append(flat[-1])
         actions.append(np.asarray(episode.actions))
         lengths.append(len(episode.actions))
         terms.append(np.asarray(episode.terminations, dtype=bool))
@@ -104,6 +106,7 @@ def _read_episodes(dataset, ids: np.ndarray) -> dict[str, np.ndarray]:
         costs.append(cost)
     return {
         "observations": np.concatenate(obs),
+        "final_observations": np.stack(final),
         "actions": np.concatenate(actions),
         "episode_lengths": np.asarray(lengths, dtype=np.int64),
         "terminations": np.concatenate(terms),
@@ -164,4 +167,5 @@ def from_minari(dataset) -> PreferenceData:
         annotator_specs=annotators,
         episode_ids=ids,
         privileged=PrivilegedSignals(steps["rewards"], steps["costs"]),
+        final_observations=steps["final_observations"],
     )

@@ -220,6 +220,9 @@ def test_from_minari_reads_episodes_in_flat_order_and_the_table(tmp_path, monkey
     assert data.annotator_specs == ({"name": "oracle", "params": {}},)
     np.testing.assert_array_equal(data.privileged.costs[:6], np.arange(1, 7) % 2)  # step infos, reset dropped
     assert from_minari(dataset).num_pairs == 2
+    # next observations: the following step's within an episode, the episode's T+1-th observation at its end
+    expected = np.concatenate([b.observations[1:] for b in buffers])
+    np.testing.assert_array_equal(data.next_observations(), expected)
 
 
 @pytest.mark.parametrize(
