@@ -15,6 +15,7 @@ from drlhf_algos.benchmark.registry import resolve_method
 from drlhf_algos.benchmark.spec import RunSpec
 
 RESULT_FILE = "result.json"
+CACHE_DIR = "cache"
 _RECORDED_DISTRIBUTIONS = ("risky-rlhf", "torch", "numpy", "gymnasium", "gymnasium-robotics", "mujoco", "minari")
 
 
@@ -26,6 +27,8 @@ class RunContext:
     """A folder private to this run (checkpoints, caches); it survives an interruption, so a method may resume."""
     progress: bool = False
     """Whether the method may draw progress bars."""
+    cache_dir: Path | None = None
+    """A folder shared by the runs of one results folder, for artefacts several runs reuse (reward models)."""
 
 
 @dataclass
@@ -92,7 +95,8 @@ def execute(spec: RunSpec | dict, results_dir: str | os.PathLike, progress: bool
     run_dir = Path(results_dir) / spec.key()
     method = resolve_method(spec.method)
     start = time.perf_counter()
-    outcome = method.run(spec, RunContext(workdir=run_dir / "work", progress=progress))
+    context = RunContext(workdir=run_dir / "work", progress=progress, cache_dir=Path(results_dir) / CACHE_DIR)
+    outcome = method.run(spec, context)
     _check_outcome(outcome, spec.method)
     result = {
         "key": spec.key(),

@@ -11,14 +11,15 @@ from importlib.metadata import entry_points
 
 METHOD_ENTRY_POINT_GROUP = "drlhf_algos.methods"
 
-# Paper methods by their paper names; string entry points keep the import of the harness cheap.
-BUILTIN_METHODS: dict[str, str] = {}
+# The paper's methods, in the order of its tables (defined in drlhf_algos.methods, imported on first use so
+# the harness stays cheap to import).
+PAPER_METHOD_NAMES = ("RLHF", "E-RLHF", "CQL-HF", "CODAC-HF", "D-RLHF-Uniform", "D-RLHF-Neutral", "D-RLHF")
 
 
 def available_methods() -> list[str]:
     """Names of the built-in and installed (entry-point) methods."""
     installed = {ep.name for ep in entry_points(group=METHOD_ENTRY_POINT_GROUP)}
-    return sorted(set(BUILTIN_METHODS) | installed)
+    return [*PAPER_METHOD_NAMES, *sorted(installed - set(PAPER_METHOD_NAMES))]
 
 
 def _load(path: str):
@@ -35,8 +36,10 @@ def resolve_method(name: str):
     """Return a method instance for a registered name or a ``module:factory`` path."""
     if ":" in name:
         return _load(name)()
-    if name in BUILTIN_METHODS:
-        return _load(BUILTIN_METHODS[name])()
+    if name in PAPER_METHOD_NAMES:
+        from drlhf_algos.methods import PAPER_METHODS
+
+        return PAPER_METHODS[name]
     for ep in entry_points(group=METHOD_ENTRY_POINT_GROUP):
         if ep.name == name:
             return ep.load()()

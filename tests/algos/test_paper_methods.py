@@ -1,0 +1,112 @@
+"""The paper's seven methods end to end on a tiny Gridworld dataset, through the harness and the CLI."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from drlhf_algos.benchmark import RunSpec, run_sweep
+from drlhf_algos.benchmark.registry import PAPER_METHOD_NAMES
+from drlhf_algos.cli import main
+from drlhf_algos.methods import PAPER_METHODS
+from drlhf_algos.methods.budgets import budget_for, reward_config_for
+
+DATASET = "risky/gridworld-layout1-tiny-v0"
+
+
+@pytest.fixture(scope="module")
+def minari_root(tmp_path_factory):
+    """A Minari root holding the tiny Gridworld dataset, built once from its recipe."""
+    from risky_envs.datasets.builder import build
+
+    root = tmp_path_factory.mktemp("minari")
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("MINARI_DATASETS_PATH", str(root))
+        build(DATASET)
+    return root
+
+
+def _spec(method, seed=0, **overrides):
+    env = "risky_envs:RiskyGridworld-v0"
+    return RunSpec(env, DATASET, method, seed, "micro", (("layout", 1),), tuple(overrides.items()))
+
+
+def test_paper_names_are_the_registry_names():
+    assert tuple(PAPER_METHODS) == tuple(sorted(PAPER_METHOD_NAMES, key=list(PAPER_METHODS).index))
+    assert set(PAPER_METHODS) == set(PAPER_METHOD_NAMES)
+
+
+def test_every_paper_method_runs_and_reports_what_the_figures_need(minari_root, tmp_path, monkeypatch):
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(minari_root))
+    results = run_sweep([_spec(m) for m in PAPER_METHOD_NAMES], str(tmp_path), progress=False)
+    for result in results:
+        assert len(result["episode_rewards"]) == budget_for("micro", {}).eval_episodes
+        assert all(0.0 <= r <= 1.0 for r in result["episode_rewards"])  # Gridworld: reward 1 at the goal only
+        extra = result["extra"]
+        assert extra["curve"]["update"] == [20, 40]
+        assert extra["geometry"]["kind"] == "grid"
+        assert len(extra["trajectories"]) == 2 and extra["trajectories"][0][0] == [1.5, 5.5]  # the start cell
+        assert set(extra["stage_seconds"]) == {"reward_model", "offline_rl", "evaluation"}
+        assert len(extra["reward_map"]["state"]) == len(extra["reward_map"]["std"]) > 5
+    by_method = {r["spec"]["method"]: r for r in results}
+    # Point models have no spread; the distributional model has one.
+    assert max(by_method["RLHF"]["extra"]["reward_map"]["std"]) == 0.0
+    assert min(by_method["D-RLHF"]["extra"]["reward_map"]["std"]) > 0.0
+    # RLHF and CQL-HF are one composition under two names: identical results with one seed.
+    assert by_method["RLHF"]["episode_rewards"] == by_method["CQL-HF"]["episode_rewards"]
+    assert len(list((tmp_path / "cache" / "reward_models").glob("*.pt"))) == 4  # rlhf, e_rlhf, d_rlhf, uniform
+
+
+def test_overrides_reach_the_configs_and_bad_ones_name_the_field():
+    config = reward_config_for("e_rlhf", "micro", {"reward.std_coefficient": -2.0})
+    assert config.std_coefficient == -2.0 and config.member.steps == 6
+    assert budget_for("quick", {"train.n_updates": 7}).train.n_updates == 7
+    with pytest.raises(ValueError, match=r"unknown override train.n_update; valid: \['train.batch_size'"):
+        budget_for("quick", {"train.n_update": 7})
+
+
+@pytest.mark.slow
+def test_local_and_ray_backends_give_identical_metrics(minari_root, tmp_path, monkeypatch):
+    pytest.importorskip("ray")
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(minari_root))
+    specs = [_spec(m, s) for m in ("RLHF", "D-RLHF") for s in (0, 1)]
+    local = run_sweep(specs, str(tmp_path / "local"), n_workers=2, progress=False)
+    remote = run_sweep(specs, str(tmp_path / "ray"), backend="ray", n_workers=2, progress=False)
+    for a, b in zip(local, remote, strict=True):
+        assert a["key"] == b["key"]
+        np.testing.assert_array_equal(a["episode_rewards"], b["episode_rewards"])
+        np.testing.assert_array_equal(a["episode_violations"], b["episode_violations"])
+        assert a["extra"]["curve"] == b["extra"]["curve"]
+
+
+def test_cli_bench_runs_a_matrix_and_resumes(minari_root, tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(minari_root))
+    argv = ["bench", "--dataset", DATASET, "--methods", "RLHF", "D-RLHF", "--seeds", "0", "1"]
+    argv += ["--preset", "micro", "--results", str(tmp_path), "--quiet"]
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    assert "D-RLHF" in out and "RLHF" in out
+    keys = sorted(p.parent.name for p in tmp_path.glob("*/result.json"))
+    assert len(keys) == 4
+    mtimes = [p.stat().st_mtime_ns for p in sorted(tmp_path.glob("*/result.json"))]
+    assert main(argv) == 0  # everything finished: nothing reruns
+    assert [p.stat().st_mtime_ns for p in sorted(tmp_path.glob("*/result.json"))] == mtimes
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["bench", "--methods", "NOPE"], "unknown method 'NOPE'; valid: ['RLHF', 'E-RLHF'"),
+        (["bench", "--envs", "Nope-v0"], "unknown env 'Nope-v0'; valid: ['RiskyAnt-v0'"),
+        (["train", "--method", "RLHF", "--override", "oops"], "--override expects name=value"),
+    ],
+)
+def test_cli_bad_names_get_one_clear_error_listing_the_valid_ones(argv, message, capsys):
+    assert main(argv) == 2
+    assert message in capsys.readouterr().err
+
+
+def test_cli_bad_preset_lists_the_choices(capsys):
+    with pytest.raises(SystemExit):
+        main(["bench", "--preset", "huge"])
+    assert "invalid choice: 'huge' (choose from quick, paper, micro)" in capsys.readouterr().err
