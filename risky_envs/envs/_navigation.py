@@ -51,6 +51,26 @@ class RiskyNavigationMixin:
     risky_radius = property(lambda self: self._risky_radius, doc="Radius of the risky circle.")
     noise_std = property(lambda self: self._noise_std, doc="Std of the position noise inside the circle.")
 
+    def task_geometry(self) -> dict:
+        """The task as JSON-plain data for plots (format: :mod:`risky_envs.envs`), in the root's x, y frame."""
+        points = [self._start, self._goal]
+        (cx, cy), r = self._risky_center, self._risky_radius
+        margin = 1.0 + self._goal_radius
+        x_low = min(cx - r, *(p[0] for p in points)) - margin
+        y_low = min(cy - r, *(p[1] for p in points)) - margin
+        x_high = max(cx + r, *(p[0] for p in points)) + margin
+        y_high = max(cy + r, *(p[1] for p in points)) + margin
+        return {
+            "kind": "plane",
+            "extent": [x_low, y_low, x_high, y_high],
+            "y_down": False,
+            "start": list(self._start),
+            "goal": list(self._goal),
+            "goal_radius": self._goal_radius,
+            "walls": [],
+            "risky": [{"circle": [cx, cy, r]}],
+        }
+
     def _place_start(self) -> None:
         """Move the initial root position (which reset noise perturbs) to ``start``."""
         self.init_qpos[0:2] = self._start

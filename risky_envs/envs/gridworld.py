@@ -181,6 +181,32 @@ class RiskyGridworldEnv(gym.Env):
             "random_action": random_action,
         }
 
+    def task_geometry(self) -> dict[str, Any]:
+        """The layout as JSON-plain data for plots (format: :mod:`risky_envs.envs`).
+
+        Cell ``(row, col)`` is the box ``[col, row, col + 1, row + 1]``: x = col, y = row, so y points down.
+        """
+
+        def box(cell: tuple[int, int]) -> list[float]:
+            return [float(cell[1]), float(cell[0]), cell[1] + 1.0, cell[0] + 1.0]
+
+        def centre(cell: tuple[int, int]) -> list[float]:
+            return [cell[1] + 0.5, cell[0] + 0.5]
+
+        return {
+            "kind": "grid",
+            "extent": [0.0, 0.0, float(self.n_cols), float(self.n_rows)],
+            "y_down": True,
+            "start": centre(self.layout.start),
+            "goal": centre(self.layout.goal),
+            "goal_radius": 0.5,
+            "walls": [box(cell) for cell in self.layout.cells(WALL)],
+            "risky": [{"box": box(cell)} for cell in self.layout.risky_cells],
+            "n_rows": self.n_rows,
+            "n_cols": self.n_cols,
+            "rows": list(self.layout.rows),
+        }
+
     # ---- gym.Env -------------------------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         start = self._start

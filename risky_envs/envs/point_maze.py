@@ -225,6 +225,33 @@ class RiskyPointMazeEnv(PointMazeEnv, _MazeWithRiskyTiles):
         centres = (self.maze.cell_rowcol_to_xy(np.array(cell)) for cell in self.layout.risky_cells)
         return [(float(x) - 0.5, float(y) - 0.5, float(x) + 0.5, float(y) + 0.5) for x, y in centres]
 
+    def task_geometry(self) -> dict[str, Any]:
+        """The maze as JSON-plain data for plots (format: :mod:`risky_envs.envs`), in the observation's x, y frame."""
+        half = 0.5 * self.maze.maze_size_scaling
+
+        def centre(cell: tuple[int, int]) -> list[float]:
+            return [float(v) for v in self.maze.cell_rowcol_to_xy(np.array(cell))]
+
+        def box(cell: tuple[int, int]) -> list[float]:
+            x, y = centre(cell)
+            return [x - half, y - half, x + half, y + half]
+
+        x_extent, y_extent = self._maze_half_extent
+        n_rows, n_cols = self.layout.shape
+        return {
+            "kind": "maze",
+            "extent": [-float(x_extent), -float(y_extent), float(x_extent), float(y_extent)],
+            "y_down": False,
+            "start": centre(self.layout.start),
+            "goal": [float(v) for v in self.goal],
+            "goal_radius": GOAL_RADIUS,
+            "walls": [box(cell) for cell in self.layout.cells(WALL)],
+            "risky": [{"box": list(b)} for b in self.risky_boxes],
+            "n_rows": n_rows,
+            "n_cols": n_cols,
+            "rows": list(self.layout.rows),
+        }
+
     # ---- gym.Env -------------------------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         # gym.Env.reset, not upstream's: GoalEnv.reset insists on a Dict observation space, and MazeEnv.reset
