@@ -1,0 +1,250 @@
+"""``drlhf report``: the paper's tables (and figures) from a results folder.
+
+Per run, over its evaluation episodes: the mean and the CVaR_0.1 of the episodic reward and of the violations,
+CVaR_0.1 being the mean of the worst ``ceil(0.1 n)`` episodes (lowest rewards, highest violations;
+:func:`drlhf_algos.evaluation.worst_fraction_mean`). Per table row (one method on one env, dataset and preset):
+``mean ± std`` of those per-run figures over the row's seeds. The std is the population std (``ddof=0``, numpy's
+default), so a single seed shows ``± 0``; pandas' ``.std()`` would give the sample std (``ddof=1``) instead. The
+best mean per column is marked (highest reward, lowest violations; ties all marked): bold in Markdown, a
+``<metric>_best`` column in CSV.
+
+Outputs, written atomically into ``--out`` (default: the results folder): ``results.md``, ``results.csv`` (one row
+per table row, a plain CSV) and, unless ``--no-figures``, PNGs under ``figures/`` (:mod:`.figures`). The Markdown
+is also printed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import io
+import math
+import os
+import sys
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from drlhf_algos.benchmark.results import ResultsError, RunRecord, TableKey, group_runs, load_results
+from drlhf_algos.evaluation import worst_fraction_mean
+
+CVAR_FRACTION = 0.1
+
+
+@dataclass(frozen=True)
+class Metric:
+    name: str
+    """Column name, as in :meth:`drlhf_algos.evaluation.EvaluationResult.summary`."""
+    title: str
+    """Column heading in Markdown."""
+    higher_is_better: bool
+
+
+METRICS = (
+    Metric("reward_mean", "Reward mean", True),
+    Metric("reward_cvar_0.1", "Reward CVaR_0.1", True),
+    Metric("violations_mean", "Violations mean", False),
+    Metric("violations_cvar_0.1", "Violations CVaR_0.1", False),
+)
+
+
+def run_metrics(record: RunRecord) -> dict[str, float]:
+    """The four per-run figures of one run, over its evaluation episodes."""
+    rewards, violations = record.episode_rewards, record.episode_violations
+    return {
+        "reward_mean": float(rewards.mean()),
+        "reward_cvar_0.1": worst_fraction_mean(rewards, CVAR_FRACTION, worst="low"),
+        "violations_mean": float(violations.mean()),
+        "violations_cvar_0.1": worst_fraction_mean(violations, CVAR_FRACTION, worst="high"),
+    }
+
+
+@dataclass(frozen=True)
+class Summary:
+    """One cell: a per-run figure over seeds."""
+
+    mean: float
+    std: float
+    """Population std over seeds (ddof=0)."""
+
+
+@dataclass(frozen=True)
+class TableRow:
+    method: str
+    """Method name, with its overrides in brackets if any."""
+    seeds: tuple[int, ...]
+    episodes: tuple[int, ...]
+    """Evaluation episodes of each seed's run."""
+    cells: dict[str, Summary]
+    """Metric name -> summary over seeds."""
+    best: frozenset[str]
+    """Names of the metrics where this row has the best mean of its table."""
+    wall_time_s: float
+    """Mean wall time of the row's runs."""
+
+
+@dataclass(frozen=True)
+class Table:
+    key: TableKey
+    rows: tuple[TableRow, ...]
+
+
+def _summarise(values: list[float]) -> Summary:
+    return Summary(float(np.mean(values)), float(np.std(values)))
+
+
+def _best_metrics(cells: list[dict[str, Summary]]) -> list[frozenset[str]]:
+    best = [set() for _ in cells]
+    for metric in METRICS:
+        means = [c[metric.name].mean for c in cells]
+        target = max(means) if metric.higher_is_better else min(means)
+        for i, mean in enumerate(means):
+            if math.isclose(mean, target, rel_tol=1e-12, abs_tol=1e-12):
+                best[i].add(metric.name)
+    return [frozenset(b) for b in best]
+
+
+def build_tables(records: list[RunRecord]) -> list[Table]:
+    """One table per (env, env kwargs, dataset, preset); rows in the paper's method order."""
+    tables = []
+    for key, rows in group_runs(records).items():
+        cells = []
+        for runs in rows.values():
+            per_run = [run_metrics(r) for r in runs]
+            cells.append({m.name: _summarise([p[m.name] for p in per_run]) for m in METRICS})
+        best = _best_metrics(cells)
+        table_rows = tuple(
+            TableRow(
+                method=label,
+                seeds=tuple(r.seed for r in runs),
+                episodes=tuple(len(r.episode_rewards) for r in runs),
+                cells=cells[i],
+                best=best[i],
+                wall_time_s=float(np.mean([r.wall_time_s for r in runs])),
+            )
+            for i, (label, runs) in enumerate(rows.items())
+        )
+        tables.append(Table(key, table_rows))
+    return tables
+
+
+def _decimals(values: list[float]) -> int:
+    """Three significant digits on the column's largest value, between 1 and 3 decimals (as the paper's tables)."""
+    largest = max(abs(v) for v in values)
+    return 2 if largest == 0 else min(3, max(1, 2 - math.floor(math.log10(largest))))
+
+
+def _span(values: tuple[int, ...]) -> str:
+    return str(min(values)) if min(values) == max(values) else f"{min(values)}-{max(values)}"
+
+
+def format_markdown(tables: list[Table]) -> str:
+    """The tables as Markdown sections, best per column in bold."""
+    lines = [
+        "Mean ± std over seeds (population std, ddof=0) of each run's mean and CVaR_0.1 over its evaluation "
+        "episodes; best per column in bold (highest reward, lowest violations).",
+    ]
+    header = ["Method", "Seeds", "Episodes/run", *(m.title for m in METRICS)]
+    for table in tables:
+        lines += ["", f"### {table.key.title()}", "", "| " + " | ".join(header) + " |"]
+        lines.append("|" + "|".join(["---"] + ["---:"] * (len(header) - 1)) + "|")
+        decimals = {m.name: _decimals([r.cells[m.name].mean for r in table.rows]) for m in METRICS}
+        for row in table.rows:
+            cells = [row.method, str(len(row.seeds)), _span(row.episodes)]
+            for m in METRICS:
+                s, d = row.cells[m.name], decimals[m.name]
+                text = f"{s.mean:.{d}f} ± {s.std:.{d}f}"
+                cells.append(f"**{text}**" if m.name in row.best else text)
+            lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+CSV_COLUMNS = (
+    "env_id",
+    "env_kwargs",
+    "dataset_id",
+    "preset",
+    "method",
+    "n_seeds",
+    "seeds",
+    "episodes_per_run_min",
+    *(f"{m.name}_{part}" for m in METRICS for part in ("mean", "std", "best")),
+    "wall_time_s_mean",
+)
+
+
+def format_csv(tables: list[Table]) -> str:
+    """One CSV row per table row, full float precision (``repr``); ``seeds`` space-separated."""
+    out = io.StringIO()
+    writer = csv.writer(out, lineterminator="\n")
+    writer.writerow(CSV_COLUMNS)
+    for table in tables:
+        for row in table.rows:
+            metrics = []
+            for m in METRICS:
+                s = row.cells[m.name]
+                metrics += [repr(s.mean), repr(s.std), str(m.name in row.best)]
+            key = table.key
+            head = [key.env_id, key.env_kwargs, key.dataset_id, key.preset, row.method, len(row.seeds)]
+            writer.writerow([*head, " ".join(map(str, row.seeds)), min(row.episodes), *metrics, repr(row.wall_time_s)])
+    return out.getvalue()
+
+
+def write_text_atomic(path: Path, text: str) -> None:
+    """Write ``text`` through a temporary file in the same folder and ``os.replace`` it into place."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", newline="") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        os.unlink(tmp)
+        raise
+
+
+def add_report_arguments(parser: argparse.ArgumentParser) -> None:
+    """The arguments of ``drlhf report``."""
+    parser.add_argument("results", metavar="RESULTS_DIR", help="results folder written by `drlhf bench`")
+    parser.add_argument(
+        "--out", metavar="DIR", help="where to write results.md, results.csv, figures/ (default: RESULTS_DIR)"
+    )
+    parser.add_argument("--preset", help="report only the runs of this preset (default: all, one table per preset)")
+    parser.add_argument("--no-figures", action="store_true", help="write the tables only")
+
+
+def run_report(args: argparse.Namespace) -> int:
+    """Write the tables (and figures), print the Markdown; 0 on success, 2 with a message on bad results."""
+    try:
+        records = load_results(args.results, preset=args.preset)
+        tables = build_tables(records)
+        out = Path(args.out if args.out is not None else args.results)
+        markdown = format_markdown(tables)
+        write_text_atomic(out / "results.md", markdown)
+        write_text_atomic(out / "results.csv", format_csv(tables))
+        written = [out / "results.md", out / "results.csv"]
+        if not args.no_figures:
+            from drlhf_algos.benchmark.figures import draw_figures  # matplotlib only when drawing
+
+            written += draw_figures(records, out / "figures")
+    except ResultsError as exc:
+        print(f"drlhf report: error: {exc}", file=sys.stderr)
+        return 2
+    print(markdown)
+    print("wrote " + ", ".join(str(p) for p in written))
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Stand-alone entry point (``python -m drlhf_algos.benchmark.report``); ``drlhf report`` is the same."""
+    parser = argparse.ArgumentParser(prog="drlhf report", description=__doc__.split("\n\n")[0])
+    add_report_arguments(parser)
+    return run_report(parser.parse_args(argv))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,176 @@
+"""Reading a results folder written by the harness: validated run records, grouped into tables.
+
+A results folder holds one subfolder per run key with a ``result.json`` (see
+:mod:`drlhf_algos.benchmark.execute`). Runs are grouped into one table per (env id, env kwargs, dataset id,
+preset) and, within it, one row per method (with its config overrides, if any); the seeds of a row are its runs.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from drlhf_algos.benchmark.execute import RESULT_FILE
+
+PAPER_METHOD_ORDER = ("RLHF", "E-RLHF", "CQL-HF", "CODAC-HF", "D-RLHF-Uniform", "D-RLHF-Neutral", "D-RLHF")
+"""Row order of the paper's tables; other methods follow alphabetically."""
+
+
+class ResultsError(ValueError):
+    """A results folder or ``result.json`` that cannot be used; the message names the file and the field."""
+
+
+@dataclass(frozen=True, order=True)
+class TableKey:
+    """What the runs of one table share."""
+
+    env_id: str
+    env_kwargs: str
+    """Canonical JSON of the evaluation env kwargs."""
+    dataset_id: str
+    preset: str
+
+    def title(self) -> str:
+        kwargs = ", ".join(f"{k}={v}" for k, v in json.loads(self.env_kwargs).items())
+        return f"{self.env_id}{f' ({kwargs})' if kwargs else ''}, {self.dataset_id}, preset {self.preset}"
+
+    def slug(self) -> str:
+        """A file-name-safe name of the table, e.g. ``RiskyGridworld-v0_layout-1_quick``."""
+        env = self.env_id.rpartition(":")[2]
+        kwargs = [f"{k}-{v}" for k, v in json.loads(self.env_kwargs).items()]
+        text = "_".join([env, *kwargs, self.preset])
+        return "".join(ch if ch.isalnum() or ch in "-." else "_" for ch in text)
+
+
+@dataclass(frozen=True)
+class RunRecord:
+    """One finished run, as read from its ``result.json``."""
+
+    path: Path
+    """The ``result.json`` it was read from (named in error messages)."""
+    env_id: str
+    dataset_id: str
+    method: str
+    seed: int
+    preset: str
+    env_kwargs: dict
+    overrides: dict
+    episode_rewards: np.ndarray  # (n_episodes,)
+    episode_violations: np.ndarray  # (n_episodes,)
+    extra: dict
+    """The method's JSON-plain extras (curves, trajectories, reward maps, geometry, stage times)."""
+    wall_time_s: float
+
+    @property
+    def table_key(self) -> TableKey:
+        return TableKey(self.env_id, json.dumps(self.env_kwargs, sort_keys=True), self.dataset_id, self.preset)
+
+    @property
+    def row_label(self) -> str:
+        """The method name, plus its overrides in brackets when it has any."""
+        if not self.overrides:
+            return self.method
+        return f"{self.method} [{', '.join(f'{k}={v}' for k, v in sorted(self.overrides.items()))}]"
+
+
+def _type_name(types: tuple[type, ...]) -> str:
+    return {int: "an integer", float: "a number", str: "a string", dict: "an object"}[types[-1]]
+
+
+def _field(data: dict, name: str, types: tuple[type, ...], path: Path, prefix: str = ""):
+    if name not in data:
+        raise ResultsError(f"{path}: missing field '{prefix}{name}'")
+    value = data[name]
+    if isinstance(value, bool) or not isinstance(value, types):
+        raise ResultsError(f"{path}: field '{prefix}{name}' must be {_type_name(types)}, got {value!r:.60}")
+    return value
+
+
+def number_list(data: dict, name: str, path: Path, prefix: str = "", allow_empty: bool = False) -> np.ndarray:
+    """``data[name]`` as a float array, or a :class:`ResultsError` naming the field: a list of finite numbers."""
+    if name not in data:
+        raise ResultsError(f"{path}: missing field '{prefix}{name}'")
+    values = data[name]
+    bad = not isinstance(values, list) or (not values and not allow_empty)
+    if not bad:
+        bad = any(isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) for v in values)
+    if bad:
+        raise ResultsError(f"{path}: field '{prefix}{name}' must be a non-empty list of finite numbers")
+    return np.asarray(values, dtype=float)
+
+
+def load_run(path: str | os.PathLike) -> RunRecord:
+    """Read and check one ``result.json``."""
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ResultsError(f"{path}: not a readable JSON file ({exc})") from None
+    if not isinstance(data, dict):
+        raise ResultsError(f"{path}: expected a JSON object, got {type(data).__name__}")
+    spec = _field(data, "spec", (dict,), path)
+    fields = {name: _field(spec, name, (str,), path, "spec.") for name in ("env_id", "dataset_id", "method", "preset")}
+    rewards = number_list(data, "episode_rewards", path)
+    violations = number_list(data, "episode_violations", path)
+    if len(rewards) != len(violations):
+        raise ResultsError(
+            f"{path}: 'episode_rewards' ({len(rewards)}) and 'episode_violations' ({len(violations)}) differ in length"
+        )
+    return RunRecord(
+        path=path,
+        seed=_field(spec, "seed", (int,), path, "spec."),
+        env_kwargs=_field(spec, "env_kwargs", (dict,), path, "spec."),
+        overrides=_field(spec, "overrides", (dict,), path, "spec."),
+        episode_rewards=rewards,
+        episode_violations=violations,
+        extra=_field(data, "extra", (dict,), path),
+        wall_time_s=float(_field(data, "wall_time_s", (int, float), path)),
+        **fields,
+    )
+
+
+def load_results(results_dir: str | os.PathLike, preset: str | None = None) -> list[RunRecord]:
+    """Every run under ``results_dir/<key>/result.json`` (of ``preset`` only, if given), checked."""
+    root = Path(results_dir)
+    if not root.is_dir():
+        raise ResultsError(f"results folder {root} does not exist")
+    paths = sorted(root.glob(f"*/{RESULT_FILE}"))
+    if not paths:
+        raise ResultsError(
+            f"no runs in {root}: expected {root}/<run key>/{RESULT_FILE} files, as `drlhf bench` writes them"
+        )
+    records = [load_run(p) for p in paths]
+    if preset is not None:
+        records = [r for r in records if r.preset == preset]
+        if not records:
+            raise ResultsError(f"no runs of preset {preset!r} in {root}")
+    return records
+
+
+def _row_order(label: str) -> tuple:
+    method = label.partition(" [")[0]
+    if method in PAPER_METHOD_ORDER:
+        return (PAPER_METHOD_ORDER.index(method), label)
+    return (len(PAPER_METHOD_ORDER), label)
+
+
+def group_runs(records: list[RunRecord]) -> dict[TableKey, dict[str, list[RunRecord]]]:
+    """Runs by table (sorted) and row (paper order, then alphabetical), each row's runs sorted by seed."""
+    tables: dict[TableKey, dict[str, dict[int, RunRecord]]] = {}
+    for record in records:
+        row = tables.setdefault(record.table_key, {}).setdefault(record.row_label, {})
+        if record.seed in row:
+            raise ResultsError(
+                f"{record.path} and {row[record.seed].path} are the same run "
+                f"({record.row_label}, seed {record.seed}, {record.table_key.title()}): remove one"
+            )
+        row[record.seed] = record
+    return {
+        key: {label: [rows[label][s] for s in sorted(rows[label])] for label in sorted(rows, key=_row_order)}
+        for key, rows in sorted(tables.items())
+    }

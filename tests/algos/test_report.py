@@ -1,0 +1,234 @@
+"""drlhf report: exact table values from a synthetic results folder, ordering, marks, CSV, errors, and figures."""
+
+from __future__ import annotations
+
+import csv
+import json
+import struct
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from drlhf_algos.benchmark.figures import draw_figures
+from drlhf_algos.benchmark.report import build_tables, format_csv, format_markdown, main
+from drlhf_algos.benchmark.results import ResultsError, load_results
+
+GRID = "RiskyGridworld-v0"
+
+# (method, seed) -> (episode rewards, episode violations): 20 episodes each, so CVaR_0.1 = mean of the worst 2.
+RUNS = {
+    ("RLHF", 0): ([1.0] * 18 + [0.0, 0.5], [2.0] * 18 + [10.0, 6.0]),  # mean .925 cvar .25 | mean 2.6 cvar 8
+    ("RLHF", 1): ([1.0] * 20, [4.0] * 20),  # 1, 1 | 4, 4
+    ("D-RLHF", 0): ([0.75] * 20, [0.0] * 20),  # .75 .75 | 0 0
+    ("D-RLHF", 1): ([0.875] * 19 + [0.625], [0.0] * 19 + [2.0]),  # .8625 .75 | .1 1
+    ("CQL-HF", 0): ([0.5] * 20, [1.0] * 20),
+    ("zeta", 0): ([0.75] * 20, [3.0] * 20),  # ties D-RLHF's reward CVaR (.75)
+    ("Aardvark", 0): ([0.25] * 20, [5.0] * 20),
+}
+# Hand-computed row cells (mean, population std over seeds) of the four columns.
+EXPECTED = {
+    "RLHF": [(0.9625, 0.0375), (0.625, 0.375), (3.3, 0.7), (6.0, 2.0)],
+    "D-RLHF": [(0.80625, 0.05625), (0.75, 0.0), (0.05, 0.05), (0.5, 0.5)],
+    "CQL-HF": [(0.5, 0.0), (0.5, 0.0), (1.0, 0.0), (1.0, 0.0)],
+}
+METRIC_NAMES = ("reward_mean", "reward_cvar_0.1", "violations_mean", "violations_cvar_0.1")
+
+GEOMETRY = {  # a 4 x 5 grid: walls around, one risky cell, as Gridworld's task_geometry() describes it
+    "kind": "grid",
+    "extent": [0.0, 0.0, 5.0, 4.0],
+    "y_down": True,
+    "start": [1.5, 1.5],
+    "goal": [3.5, 2.5],
+    "goal_radius": 0.5,
+    "walls": [[c, r, c + 1.0, r + 1.0] for r in range(4) for c in range(5) if r in (0, 3) or c in (0, 4)],
+    "risky": [{"box": [2.0, 1.0, 3.0, 2.0]}],
+    "n_rows": 4,
+    "n_cols": 5,
+    "rows": ["#####", "#Sx.#", "#..G#", "#####"],
+}
+
+
+def _write_run(root: Path, method, seed, rewards, violations, preset="quick", env_id=GRID, env_kwargs=None, extra=None):
+    spec = {
+        "env_id": env_id,
+        "dataset_id": "risky/gridworld-layout1-v0",
+        "method": method,
+        "seed": seed,
+        "preset": preset,
+        "env_kwargs": env_kwargs or {},
+        "overrides": {},
+    }
+    key = f"{env_id}-{method}-{seed}-{preset}-{json.dumps(env_kwargs)}".replace(" ", "").replace('"', "")
+    result = {
+        "key": key,
+        "spec": spec,
+        "episode_rewards": rewards,
+        "episode_violations": violations,
+        "extra": extra or {},
+        "versions": {"python": "3"},
+        "wall_time_s": 2.0,
+    }
+    path = root / key / "result.json"
+    path.parent.mkdir(parents=True)
+    path.write_text(json.dumps(result))
+    return path
+
+
+@pytest.fixture
+def results(tmp_path) -> Path:
+    root = tmp_path / "results"
+    for (method, seed), (rewards, violations) in RUNS.items():
+        _write_run(root, method, seed, rewards, violations)
+    _write_run(root, "RLHF", 0, [0.0] * 10, [1.0] * 10, preset="paper")  # a table of its own
+    return root
+
+
+def test_table_values_order_and_best_marks(results):
+    tables = build_tables(load_results(results))
+    assert [t.key.preset for t in tables] == ["paper", "quick"]
+    table = tables[1]
+    assert [r.method for r in table.rows] == ["RLHF", "CQL-HF", "D-RLHF", "Aardvark", "zeta"]
+    rows = {r.method: r for r in table.rows}
+    for method, expected in EXPECTED.items():
+        got = [(rows[method].cells[m].mean, rows[method].cells[m].std) for m in METRIC_NAMES]
+        assert got == [pytest.approx(e, abs=1e-12) for e in expected], method
+    assert rows["RLHF"].seeds == (0, 1) and rows["CQL-HF"].seeds == (0,)
+    assert rows["RLHF"].best == {"reward_mean"}
+    assert rows["D-RLHF"].best == {"reward_cvar_0.1", "violations_mean", "violations_cvar_0.1"}
+    assert rows["zeta"].best == {"reward_cvar_0.1"}  # a tie is marked in both rows
+    assert rows["CQL-HF"].best == frozenset() and rows["Aardvark"].best == frozenset()
+
+
+def test_markdown_shows_mean_std_seeds_and_bold_best(results):
+    markdown = format_markdown(build_tables(load_results(results, preset="quick")))
+    lines = markdown.splitlines()
+    assert "### RiskyGridworld-v0, risky/gridworld-layout1-v0, preset quick" in lines
+    assert "| RLHF | 2 | 20 | **0.963 ± 0.037** | 0.625 ± 0.375 | 3.30 ± 0.70 | 6.00 ± 2.00 |" in lines
+    assert "| D-RLHF | 2 | 20 | 0.806 ± 0.056 | **0.750 ± 0.000** | **0.05 ± 0.05** | **0.50 ± 0.50** |" in lines
+    assert "| CQL-HF | 1 | 20 | 0.500 ± 0.000 | 0.500 ± 0.000 | 1.00 ± 0.00 | 1.00 ± 0.00 |" in lines
+    assert "ddof=0" in lines[0]
+
+
+def test_csv_is_one_plain_row_per_method_with_flags(results):
+    text = format_csv(build_tables(load_results(results)))
+    rows = list(csv.DictReader(text.splitlines()))
+    assert [(r["preset"], r["method"]) for r in rows] == [
+        ("paper", "RLHF"),
+        *(("quick", m) for m in ["RLHF", "CQL-HF", "D-RLHF", "Aardvark", "zeta"]),
+    ]
+    rlhf = rows[1]
+    assert rlhf["env_id"] == GRID and json.loads(rlhf["env_kwargs"]) == {}
+    assert (rlhf["n_seeds"], rlhf["seeds"], rlhf["episodes_per_run_min"]) == ("2", "0 1", "20")
+    assert float(rlhf["violations_mean_mean"]) == pytest.approx(3.3) and float(rlhf["violations_mean_std"]) == 0.7
+    assert [rlhf[f"{m}_best"] for m in METRIC_NAMES] == ["True", "False", "False", "False"]
+    assert float(rlhf["wall_time_s_mean"]) == 2.0
+    assert float(rows[0]["reward_cvar_0.1_mean"]) == 0.0 and rows[0]["reward_mean_best"] == "True"
+
+
+def test_cli_writes_markdown_csv_and_prints_the_table(results, tmp_path, capsys):
+    out = tmp_path / "report"
+    assert main([str(results), "--out", str(out), "--no-figures"]) == 0
+    printed = capsys.readouterr().out
+    assert (out / "results.md").read_text() in printed
+    assert (out / "results.csv").read_text().startswith("env_id,env_kwargs,dataset_id,preset,method,n_seeds")
+    assert not (out / "figures").exists()
+    assert sorted(p.name for p in out.iterdir()) == ["results.csv", "results.md"]  # no temporary files left
+
+
+def _break(path: Path, edit) -> None:
+    data = json.loads(path.read_text())
+    edit(data)
+    path.write_text(json.dumps(data))
+
+
+@pytest.mark.parametrize(
+    ("edit", "field"),
+    [
+        (lambda d: d["spec"].pop("seed"), "missing field 'spec.seed'"),
+        (lambda d: d["spec"].update(seed="0"), "field 'spec.seed' must be an integer"),
+        (lambda d: d.update(episode_rewards="1,2"), "field 'episode_rewards' must be a non-empty list"),
+        (lambda d: d.update(episode_violations=[1.0, None]), "field 'episode_violations' must be a non-empty list"),
+        (lambda d: d.update(episode_violations=[1.0]), "differ in length"),
+        (lambda d: d.pop("extra"), "missing field 'extra'"),
+        (lambda d: d.update(wall_time_s="fast"), "field 'wall_time_s' must be a number"),
+    ],
+)
+def test_bad_result_file_names_file_and_field(tmp_path, edit, field):
+    path = _write_run(tmp_path, "RLHF", 0, [1.0, 2.0], [0.0, 1.0])
+    _break(path, edit)
+    with pytest.raises(ResultsError) as err:
+        load_results(tmp_path)
+    assert str(path) in str(err.value) and field in str(err.value)
+
+
+def test_empty_folder_unreadable_json_and_duplicates_give_clear_errors(tmp_path, capsys):
+    with pytest.raises(ResultsError, match="no runs in .*result.json"):
+        load_results(tmp_path)
+    assert main([str(tmp_path / "missing")]) == 2
+    assert "does not exist" in capsys.readouterr().err
+    first = _write_run(tmp_path / "a", "RLHF", 0, [1.0], [0.0])
+    second = _write_run(tmp_path / "b", "RLHF", 0, [1.0], [0.0])
+    second.parent.rename(tmp_path / "a" / "copy")  # the same run twice in one folder
+    with pytest.raises(ResultsError, match="same run"):
+        build_tables(load_results(tmp_path / "a"))
+    first.write_text("{not json")
+    with pytest.raises(ResultsError, match=f"{first}: not a readable JSON file"):
+        load_results(tmp_path / "a")
+
+
+# ---- figures ---------------------------------------------------------------------------------------------------
+def _png_size(path: Path) -> tuple[int, int]:
+    data = path.read_bytes()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n" and data[12:16] == b"IHDR"
+    return struct.unpack(">II", data[16:24])
+
+
+def _red_pixels(path: Path) -> int:
+    from matplotlib.image import imread
+
+    rgb = imread(path)[..., :3]
+    return int(((rgb[..., 0] > 0.7) & (rgb[..., 1] < 0.3) & (rgb[..., 2] < 0.3)).sum())
+
+
+def _figure_extra(seed: int, geometry: dict) -> dict:
+    rng = np.random.default_rng(seed)
+    updates = [0, 100, 200, 300] if seed == 0 else [0, 100, 200]  # the band uses the updates both seeds logged
+    return {
+        "geometry": geometry,
+        "trajectories": [[[1.5, 1.5], [2.5, 1.5], [3.5, 1.5], [3.5, 2.5]]] * 3,
+        "reward_map": {"state": [6, 7, 8, 11, 12, 13], "mean": rng.normal(size=6).tolist(), "std": [0.1] * 6},
+        "curve": {"update": updates, "reward_mean": rng.random(len(updates)).tolist(), "violations_mean": updates},
+    }
+
+
+def _figure_runs(root: Path, geometry: dict):
+    for method in ("RLHF", "D-RLHF"):
+        for seed in (0, 1):
+            _write_run(root, method, seed, [1.0] * 10, [0.0] * 10, extra=_figure_extra(seed, geometry))
+    _write_run(root, "CQL-HF", 0, [1.0] * 10, [0.0] * 10)  # no extras: left out of every figure
+    return load_results(root)
+
+
+def test_figures_are_pngs_with_the_risky_region_in_red(tmp_path):
+    written = draw_figures(_figure_runs(tmp_path / "results", GEOMETRY), tmp_path / "figures")
+    names = sorted(p.name for p in written)
+    slug = "RiskyGridworld-v0_quick"
+    assert names == [f"curves_{slug}.png", f"reward_map_{slug}.png", f"trajectories_{slug}.png"]
+    assert sorted(p.name for p in (tmp_path / "figures").iterdir()) == names  # no temporary files left
+    for path in written:
+        width, height = _png_size(path)
+        assert 300 <= width <= 3000 and 300 <= height <= 3000, path.name
+    assert _red_pixels(tmp_path / "figures" / f"trajectories_{slug}.png") > 100
+    safe = {**GEOMETRY, "risky": []}
+    (plain,) = [p for p in draw_figures(_figure_runs(tmp_path / "safe", safe), tmp_path / "f2") if "traj" in p.name]
+    assert _red_pixels(plain) == 0  # so the red above is the risky region, not anything else drawn
+
+
+def test_runs_without_extras_draw_nothing_and_bad_extras_name_the_field(tmp_path):
+    assert draw_figures(load_results(_write_run(tmp_path / "r", "RLHF", 0, [1.0], [0.0]).parents[1]), tmp_path) == []
+    extra = _figure_extra(0, GEOMETRY)
+    extra["reward_map"]["state"][0] = 20  # the grid has 20 cells
+    _write_run(tmp_path / "bad", "RLHF", 0, [1.0], [0.0], extra=extra)
+    with pytest.raises(ResultsError, match=r"'extra\.reward_map\.state' must hold cell indices in \[0, 20\)"):
+        draw_figures(load_results(tmp_path / "bad"), tmp_path / "figures")
