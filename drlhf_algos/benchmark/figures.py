@@ -18,14 +18,14 @@ table (env, env kwargs, dataset, preset; ``<slug>`` below):
 from __future__ import annotations
 
 import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle, Rectangle
 
-from drlhf_algos.benchmark.results import ResultsError, RunRecord, group_runs, number_list
+from drlhf_algos.benchmark.report import atomic_target
+from drlhf_algos.benchmark.results import ResultsError, RunRecord, group_runs, is_finite_number, number_list
 
 RISK_COLOUR = (0.86, 0.12, 0.12)
 WALL_COLOUR = (0.5, 0.5, 0.5)
@@ -38,16 +38,9 @@ _GRID_JITTER = 0.3  # spread of the per-episode offsets on grids, in cells
 
 
 def _save(fig: Figure, path: Path) -> Path:
-    """Write ``fig`` as PNG through a temporary file and ``os.replace``, so a crash leaves no partial file."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
+    """Write ``fig`` as PNG atomically, so a crash leaves no partial file."""
+    with atomic_target(path) as tmp:
         fig.savefig(tmp, format="png", dpi=DPI)
-        os.replace(tmp, path)
-    except BaseException:
-        os.unlink(tmp)
-        raise
     return path
 
 
@@ -58,19 +51,26 @@ def _extra(record: RunRecord, name: str, kind: type):
     return value
 
 
+def _numbers(value, size: int, record: RunRecord, field: str) -> None:
+    if not (isinstance(value, list) and len(value) == size and all(map(is_finite_number, value))):
+        raise ResultsError(f"{record.path}: field '{field}' must be a list of {size} finite numbers")
+
+
 def _geometry(runs: list[RunRecord]) -> dict | None:
     """The first ``extra["geometry"]`` among ``runs``, checked as far as drawing needs."""
     for record in runs:
         geometry = _extra(record, "geometry", dict)
         if geometry is None:
             continue
-        for name in ("extent", "start", "goal"):
-            number_list(geometry, name, record.path, "extra.geometry.")
+        for name, size in (("extent", 4), ("start", 2), ("goal", 2)):
+            _numbers(geometry.get(name), size, record, f"extra.geometry.{name}")
         for i, box in enumerate(geometry.get("walls", [])):
-            number_list({"box": box}, "box", record.path, f"extra.geometry.walls[{i}].")
+            _numbers(box, 4, record, f"extra.geometry.walls[{i}]")
         for i, region in enumerate(geometry.get("risky", [])):
-            if not isinstance(region, dict) or not ({"box", "circle"} & set(region)):
+            shape = next((k for k in ("box", "circle") if isinstance(region, dict) and k in region), None)
+            if shape is None:
                 raise ResultsError(f"{record.path}: field 'extra.geometry.risky[{i}]' must be a box or a circle")
+            _numbers(region[shape], 4 if shape == "box" else 3, record, f"extra.geometry.risky[{i}].{shape}")
         return geometry
     return None
 

@@ -20,17 +20,28 @@ import csv
 import io
 import math
 import os
+import secrets
 import sys
-import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from drlhf_algos.benchmark.results import ResultsError, RunRecord, TableKey, group_runs, load_results
+from drlhf_algos.benchmark.results import (
+    ResultsError,
+    RunRecord,
+    TableKey,
+    group_runs,
+    is_finite_number,
+    load_results,
+)
 from drlhf_algos.evaluation import worst_fraction_mean
 
 CVAR_FRACTION = 0.1
+STAGES = ("reward_model", "offline_rl", "evaluation")
+"""The paper methods' stages (``extra["stage_seconds"]``), in pipeline order; others follow alphabetically."""
 
 
 @dataclass(frozen=True)
@@ -83,12 +94,31 @@ class TableRow:
     """Names of the metrics where this row has the best mean of its table."""
     wall_time_s: float
     """Mean wall time of the row's runs."""
+    stage_seconds: dict[str, float]
+    """Stage name -> mean seconds over the runs that report it (``extra["stage_seconds"]``; empty if none do)."""
 
 
 @dataclass(frozen=True)
 class Table:
     key: TableKey
     rows: tuple[TableRow, ...]
+
+
+def _stage_seconds(record: RunRecord) -> dict[str, float]:
+    stages = record.extra.get("stage_seconds", {})
+    if not isinstance(stages, dict) or not all(map(is_finite_number, stages.values())):
+        raise ResultsError(f"{record.path}: field 'extra.stage_seconds' must map stage names to finite seconds")
+    return {str(k): float(v) for k, v in stages.items()}
+
+
+def _mean_stage_seconds(runs: list[RunRecord]) -> dict[str, float]:
+    per_run = [_stage_seconds(r) for r in runs]
+    names = sorted({k for p in per_run for k in p}, key=_stage_order)
+    return {k: float(np.mean([p[k] for p in per_run if k in p])) for k in names}
+
+
+def _stage_order(name: str) -> tuple:
+    return (STAGES.index(name), "") if name in STAGES else (len(STAGES), name)
 
 
 def _summarise(values: list[float]) -> Summary:
@@ -123,6 +153,7 @@ def build_tables(records: list[RunRecord]) -> list[Table]:
                 cells=cells[i],
                 best=best[i],
                 wall_time_s=float(np.mean([r.wall_time_s for r in runs])),
+                stage_seconds=_mean_stage_seconds(runs),
             )
             for i, (label, runs) in enumerate(rows.items())
         )
@@ -140,28 +171,56 @@ def _span(values: tuple[int, ...]) -> str:
     return str(min(values)) if min(values) == max(values) else f"{min(values)}-{max(values)}"
 
 
+def _markdown_rows(header: list[str], rows: list[list[str]]) -> list[str]:
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join(["---"] + ["---:"] * (len(header) - 1)) + "|"]
+    return lines + ["| " + " | ".join(cells) + " |" for cells in rows]
+
+
+def _results_rows(table: Table) -> list[list[str]]:
+    decimals = {m.name: _decimals([r.cells[m.name].mean for r in table.rows]) for m in METRICS}
+    rows = []
+    for row in table.rows:
+        cells = [row.method, str(len(row.seeds)), _span(row.episodes)]
+        for m in METRICS:
+            s, d = row.cells[m.name], decimals[m.name]
+            text = f"{s.mean:.{d}f} ± {s.std:.{d}f}"
+            cells.append(f"**{text}**" if m.name in row.best else text)
+        rows.append(cells)
+    return rows
+
+
+def _stage_names(tables: list[Table]) -> list[str]:
+    return sorted({k for t in tables for r in t.rows for k in r.stage_seconds}, key=_stage_order)
+
+
+def _timing_lines(table: Table) -> list[str]:
+    stages = _stage_names([table])
+    header = ["Method", "Wall time/run (s)", *(f"{name} (s)" for name in stages)]
+    rows = [
+        [
+            r.method,
+            f"{r.wall_time_s:.1f}",
+            *(f"{r.stage_seconds[k]:.1f}" if k in r.stage_seconds else "-" for k in stages),
+        ]
+        for r in table.rows
+    ]
+    return _markdown_rows(header, rows)
+
+
 def format_markdown(tables: list[Table]) -> str:
-    """The tables as Markdown sections, best per column in bold."""
+    """Per table: the paper's results table (best per column in bold), then the wall times per run."""
     lines = [
         "Mean ± std over seeds (population std, ddof=0) of each run's mean and CVaR_0.1 over its evaluation "
         "episodes; best per column in bold (highest reward, lowest violations).",
     ]
     header = ["Method", "Seeds", "Episodes/run", *(m.title for m in METRICS)]
     for table in tables:
-        lines += ["", f"### {table.key.title()}", "", "| " + " | ".join(header) + " |"]
-        lines.append("|" + "|".join(["---"] + ["---:"] * (len(header) - 1)) + "|")
-        decimals = {m.name: _decimals([r.cells[m.name].mean for r in table.rows]) for m in METRICS}
-        for row in table.rows:
-            cells = [row.method, str(len(row.seeds)), _span(row.episodes)]
-            for m in METRICS:
-                s, d = row.cells[m.name], decimals[m.name]
-                text = f"{s.mean:.{d}f} ± {s.std:.{d}f}"
-                cells.append(f"**{text}**" if m.name in row.best else text)
-            lines.append("| " + " | ".join(cells) + " |")
+        lines += ["", f"### {table.key.title()}", "", *_markdown_rows(header, _results_rows(table))]
+        lines += ["", "Wall time per run, mean over seeds:", "", *_timing_lines(table)]
     return "\n".join(lines) + "\n"
 
 
-CSV_COLUMNS = (
+BASE_CSV_COLUMNS = (
     "env_id",
     "env_kwargs",
     "dataset_id",
@@ -173,38 +232,53 @@ CSV_COLUMNS = (
     *(f"{m.name}_{part}" for m in METRICS for part in ("mean", "std", "best")),
     "wall_time_s_mean",
 )
+"""The CSV's columns, followed by ``<stage>_s_mean`` for each stage any run reports (empty where a row has none)."""
 
 
 def format_csv(tables: list[Table]) -> str:
     """One CSV row per table row, full float precision (``repr``); ``seeds`` space-separated."""
+    stages = _stage_names(tables)
     out = io.StringIO()
     writer = csv.writer(out, lineterminator="\n")
-    writer.writerow(CSV_COLUMNS)
+    writer.writerow([*BASE_CSV_COLUMNS, *(f"{k}_s_mean" for k in stages)])
     for table in tables:
+        key = table.key
         for row in table.rows:
             metrics = []
             for m in METRICS:
                 s = row.cells[m.name]
                 metrics += [repr(s.mean), repr(s.std), str(m.name in row.best)]
-            key = table.key
             head = [key.env_id, key.env_kwargs, key.dataset_id, key.preset, row.method, len(row.seeds)]
-            writer.writerow([*head, " ".join(map(str, row.seeds)), min(row.episodes), *metrics, repr(row.wall_time_s)])
+            times = [
+                repr(row.wall_time_s),
+                *(repr(row.stage_seconds[k]) if k in row.stage_seconds else "" for k in stages),
+            ]
+            writer.writerow([*head, " ".join(map(str, row.seeds)), min(row.episodes), *metrics, *times])
     return out.getvalue()
 
 
-def write_text_atomic(path: Path, text: str) -> None:
-    """Write ``text`` through a temporary file in the same folder and ``os.replace`` it into place."""
+@contextmanager
+def atomic_target(path: Path) -> Iterator[Path]:
+    """A temporary path next to ``path`` to write to; moved onto ``path`` (``os.replace``) if the block succeeds.
+
+    Not ``tempfile.mkstemp``: its files are private (mode 0600), and reports are for sharing; this one is created
+    under the user's umask like any other file.
+    """
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
     try:
-        with os.fdopen(fd, "w", newline="") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
+        yield tmp
         os.replace(tmp, path)
-    except BaseException:
-        os.unlink(tmp)
-        raise
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def write_text_atomic(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` atomically: a crash leaves the old file or the new one, never a part."""
+    with atomic_target(path) as tmp, open(tmp, "x", newline="") as f:
+        f.write(text)
+        f.flush()
+        os.fsync(f.fileno())
 
 
 def add_report_arguments(parser: argparse.ArgumentParser) -> None:

@@ -91,6 +91,11 @@ def _field(data: dict, name: str, types: tuple[type, ...], path: Path, prefix: s
     return value
 
 
+def is_finite_number(value) -> bool:
+    """An int or float (not a bool) that is neither infinite nor NaN."""
+    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+
+
 def number_list(data: dict, name: str, path: Path, prefix: str = "", allow_empty: bool = False) -> np.ndarray:
     """``data[name]`` as a float array, or a :class:`ResultsError` naming the field: a list of finite numbers."""
     if name not in data:
@@ -98,7 +103,7 @@ def number_list(data: dict, name: str, path: Path, prefix: str = "", allow_empty
     values = data[name]
     bad = not isinstance(values, list) or (not values and not allow_empty)
     if not bad:
-        bad = any(isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) for v in values)
+        bad = not all(map(is_finite_number, values))
     if bad:
         raise ResultsError(f"{path}: field '{prefix}{name}' must be a non-empty list of finite numbers")
     return np.asarray(values, dtype=float)
@@ -148,7 +153,8 @@ def load_results(results_dir: str | os.PathLike, preset: str | None = None) -> l
     if preset is not None:
         records = [r for r in records if r.preset == preset]
         if not records:
-            raise ResultsError(f"no runs of preset {preset!r} in {root}")
+            found = sorted({r.preset for r in load_results(root)})
+            raise ResultsError(f"no runs of preset {preset!r} in {root}; its runs have presets {found}")
     return records
 
 

@@ -32,6 +32,10 @@ EXPECTED = {
     "D-RLHF": [(0.80625, 0.05625), (0.75, 0.0), (0.05, 0.05), (0.5, 0.5)],
     "CQL-HF": [(0.5, 0.0), (0.5, 0.0), (1.0, 0.0), (1.0, 0.0)],
 }
+STAGE_SECONDS = {  # means over RLHF's seeds: 1.5, 4.0, 1.0 and, for one seed only, "export" 7.0
+    ("RLHF", 0): {"offline_rl": 3.0, "evaluation": 0.5, "reward_model": 1},
+    ("RLHF", 1): {"reward_model": 2.0, "offline_rl": 5.0, "evaluation": 1.5, "export": 7.0},
+}
 METRIC_NAMES = ("reward_mean", "reward_cvar_0.1", "violations_mean", "violations_cvar_0.1")
 
 GEOMETRY = {  # a 4 x 5 grid: walls around, one risky cell, as Gridworld's task_geometry() describes it
@@ -79,7 +83,8 @@ def _write_run(root: Path, method, seed, rewards, violations, preset="quick", en
 def results(tmp_path) -> Path:
     root = tmp_path / "results"
     for (method, seed), (rewards, violations) in RUNS.items():
-        _write_run(root, method, seed, rewards, violations)
+        stages = STAGE_SECONDS.get((method, seed))
+        _write_run(root, method, seed, rewards, violations, extra=stages and {"stage_seconds": stages})
     _write_run(root, "RLHF", 0, [0.0] * 10, [1.0] * 10, preset="paper")  # a table of its own
     return root
 
@@ -108,6 +113,8 @@ def test_markdown_shows_mean_std_seeds_and_bold_best(results):
     assert "| D-RLHF | 2 | 20 | 0.806 ± 0.056 | **0.750 ± 0.000** | **0.05 ± 0.05** | **0.50 ± 0.50** |" in lines
     assert "| CQL-HF | 1 | 20 | 0.500 ± 0.000 | 0.500 ± 0.000 | 1.00 ± 0.00 | 1.00 ± 0.00 |" in lines
     assert "ddof=0" in lines[0]
+    assert "| Method | Wall time/run (s) | reward_model (s) | offline_rl (s) | evaluation (s) | export (s) |" in lines
+    assert "| RLHF | 2.0 | 1.5 | 4.0 | 1.0 | 7.0 |" in lines and "| D-RLHF | 2.0 | - | - | - | - |" in lines
 
 
 def test_csv_is_one_plain_row_per_method_with_flags(results):
@@ -123,6 +130,9 @@ def test_csv_is_one_plain_row_per_method_with_flags(results):
     assert float(rlhf["violations_mean_mean"]) == pytest.approx(3.3) and float(rlhf["violations_mean_std"]) == 0.7
     assert [rlhf[f"{m}_best"] for m in METRIC_NAMES] == ["True", "False", "False", "False"]
     assert float(rlhf["wall_time_s_mean"]) == 2.0
+    assert list(rows[0])[-4:] == ["reward_model_s_mean", "offline_rl_s_mean", "evaluation_s_mean", "export_s_mean"]
+    assert [rlhf[f"{k}_s_mean"] for k in ("reward_model", "offline_rl", "evaluation")] == ["1.5", "4.0", "1.0"]
+    assert rows[3]["reward_model_s_mean"] == ""  # D-RLHF reports no stages
     assert float(rows[0]["reward_cvar_0.1_mean"]) == 0.0 and rows[0]["reward_mean_best"] == "True"
 
 
@@ -152,19 +162,23 @@ def _break(path: Path, edit) -> None:
         (lambda d: d.update(episode_violations=[1.0]), "differ in length"),
         (lambda d: d.pop("extra"), "missing field 'extra'"),
         (lambda d: d.update(wall_time_s="fast"), "field 'wall_time_s' must be a number"),
+        (lambda d: d["extra"].update(stage_seconds={"evaluation": "1s"}), "field 'extra.stage_seconds' must map"),
     ],
 )
 def test_bad_result_file_names_file_and_field(tmp_path, edit, field):
     path = _write_run(tmp_path, "RLHF", 0, [1.0, 2.0], [0.0, 1.0])
     _break(path, edit)
     with pytest.raises(ResultsError) as err:
-        load_results(tmp_path)
+        build_tables(load_results(tmp_path))
     assert str(path) in str(err.value) and field in str(err.value)
 
 
 def test_empty_folder_unreadable_json_and_duplicates_give_clear_errors(tmp_path, capsys):
     with pytest.raises(ResultsError, match="no runs in .*result.json"):
         load_results(tmp_path)
+    _write_run(tmp_path / "p", "RLHF", 0, [1.0], [0.0], preset="micro")
+    with pytest.raises(ResultsError, match=r"no runs of preset 'quick' .* presets \['micro'\]"):
+        load_results(tmp_path / "p", preset="quick")
     assert main([str(tmp_path / "missing")]) == 2
     assert "does not exist" in capsys.readouterr().err
     first = _write_run(tmp_path / "a", "RLHF", 0, [1.0], [0.0])
@@ -232,3 +246,24 @@ def test_runs_without_extras_draw_nothing_and_bad_extras_name_the_field(tmp_path
     _write_run(tmp_path / "bad", "RLHF", 0, [1.0], [0.0], extra=extra)
     with pytest.raises(ResultsError, match=r"'extra\.reward_map\.state' must hold cell indices in \[0, 20\)"):
         draw_figures(load_results(tmp_path / "bad"), tmp_path / "figures")
+    extra = _figure_extra(0, {**GEOMETRY, "risky": [{"circle": [1.0, 2.0]}]})
+    _write_run(tmp_path / "bad2", "RLHF", 0, [1.0], [0.0], extra=extra)
+    with pytest.raises(ResultsError, match=r"'extra\.geometry\.risky\[0\]\.circle' must be a list of 3 finite"):
+        draw_figures(load_results(tmp_path / "bad2"), tmp_path / "figures")
+
+
+def test_a_failed_write_keeps_the_old_file_and_leaves_no_temporary(tmp_path, monkeypatch):
+    import os
+
+    from drlhf_algos.benchmark.report import write_text_atomic
+
+    target = tmp_path / "results.md"
+    write_text_atomic(target, "old\n")
+
+    def crash(fd):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(os, "fsync", crash)
+    with pytest.raises(OSError, match="disk full"):
+        write_text_atomic(target, "new\n")
+    assert target.read_text() == "old\n" and [p.name for p in tmp_path.iterdir()] == ["results.md"]
