@@ -99,15 +99,18 @@ def _episodes(record: RunRecord) -> list[np.ndarray]:
     episodes = _extra(record, "trajectories", list) or []
     arrays = []
     for i, episode in enumerate(episodes):
-        points = np.asarray(episode, dtype=float) if isinstance(episode, list) else np.empty(0)
+        try:
+            points = np.asarray(episode, dtype=float) if isinstance(episode, list) else np.empty(0)
+        except (TypeError, ValueError):  # ragged or not numbers
+            points = np.empty(0)
         if points.ndim != 2 or points.shape[1] != 2 or not np.isfinite(points).all():
             raise ResultsError(f"{record.path}: field 'extra.trajectories[{i}]' must be a list of [x, y] points")
         arrays.append(points)
     return arrays
 
 
-def _panel_grid(n: int, rows_of: int = 4) -> tuple[Figure, list]:
-    n_cols = min(n, rows_of)
+def _panel_grid(n: int, max_cols: int = 4) -> tuple[Figure, list]:
+    n_cols = min(n, max_cols)
     n_rows = -(-n // n_cols)
     fig = Figure(figsize=(PANEL_INCHES * n_cols, PANEL_INCHES * n_rows), layout="constrained")
     axes = fig.subplots(n_rows, n_cols, squeeze=False).ravel()
@@ -164,7 +167,9 @@ def draw_reward_maps(rows: dict[str, list[RunRecord]], title: str, path: Path) -
     drawn = {label: record for label, record in drawn.items() if record is not None}
     if not drawn:
         return None
-    n_rows, n_cols = int(geometry["n_rows"]), int(geometry["n_cols"])
+    n_rows, n_cols = geometry.get("n_rows"), geometry.get("n_cols")
+    if not all(isinstance(n, int) and not isinstance(n, bool) and n > 0 for n in (n_rows, n_cols)):
+        raise ResultsError(f"{runs[0].path}: a grid's 'extra.geometry' needs positive integers 'n_rows' and 'n_cols'")
     fig = Figure(figsize=(2 * PANEL_INCHES, 0.8 * PANEL_INCHES * len(drawn)), layout="constrained")
     for i, (label, record) in enumerate(drawn.items()):
         panels = zip(_reward_map(record, n_rows * n_cols), ("mean", "std"), ("viridis", "Blues"), strict=True)
@@ -173,22 +178,20 @@ def draw_reward_maps(rows: dict[str, list[RunRecord]], title: str, path: Path) -
             image = ax.imshow(values.reshape(n_rows, n_cols), cmap=cmap, extent=(0, n_cols, n_rows, 0))
             fig.colorbar(image, ax=ax, shrink=0.8)
             _draw_cells_overlay(ax, geometry)
-            for index in np.flatnonzero(np.isfinite(values)):  # the values themselves, as in the paper's Figure 6
-                row, col = divmod(int(index), n_cols)
-                r, g, b, _ = image.cmap(image.norm(values[index]))
-                colour = "white" if 0.3 * r + 0.6 * g + 0.1 * b < 0.5 else "black"  # readable on the cell
-                ax.text(
-                    col + 0.5,
-                    row + 0.5,
-                    f"{values[index]:.2g}",
-                    ha="center",
-                    va="center",
-                    fontsize="x-small",
-                    color=colour,
-                )
+            _write_values(ax, image, values, n_cols)
             ax.set_title(f"{label}: reward {what} (seed {record.seed})", fontsize="medium")
     fig.suptitle(f"Learned reward per cell: {title}")
     return _save(fig, path)
+
+
+def _write_values(ax, image, values: np.ndarray, n_cols: int) -> None:
+    """Each cell's value in the cell, as in the paper's Figure 6, white on dark colours and black on light."""
+    for index in np.flatnonzero(np.isfinite(values)):
+        row, col = divmod(int(index), n_cols)
+        r, g, b, _ = image.cmap(image.norm(values[index]))
+        colour = "white" if 0.3 * r + 0.6 * g + 0.1 * b < 0.5 else "black"
+        text = f"{values[index]:.2g}"
+        ax.text(col + 0.5, row + 0.5, text, ha="center", va="center", fontsize="x-small", color=colour)
 
 
 def _draw_cells_overlay(ax, geometry: dict) -> None:

@@ -246,6 +246,10 @@ def test_runs_without_extras_draw_nothing_and_bad_extras_name_the_field(tmp_path
     _write_run(tmp_path / "bad", "RLHF", 0, [1.0], [0.0], extra=extra)
     with pytest.raises(ResultsError, match=r"'extra\.reward_map\.state' must hold cell indices in \[0, 20\)"):
         draw_figures(load_results(tmp_path / "bad"), tmp_path / "figures")
+    extra = {**_figure_extra(0, GEOMETRY), "trajectories": [[[1.0, 2.0], [1.0, 2.0, 3.0]]]}
+    _write_run(tmp_path / "bad3", "RLHF", 0, [1.0], [0.0], extra=extra)
+    with pytest.raises(ResultsError, match=r"'extra\.trajectories\[0\]' must be a list of \[x, y\] points"):
+        draw_figures(load_results(tmp_path / "bad3"), tmp_path / "figures")
     extra = _figure_extra(0, {**GEOMETRY, "risky": [{"circle": [1.0, 2.0]}]})
     _write_run(tmp_path / "bad2", "RLHF", 0, [1.0], [0.0], extra=extra)
     with pytest.raises(ResultsError, match=r"'extra\.geometry\.risky\[0\]\.circle' must be a list of 3 finite"):
