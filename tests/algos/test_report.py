@@ -271,3 +271,17 @@ def test_a_failed_write_keeps_the_old_file_and_leaves_no_temporary(tmp_path, mon
     with pytest.raises(OSError, match="disk full"):
         write_text_atomic(target, "new\n")
     assert target.read_text() == "old\n" and [p.name for p in tmp_path.iterdir()] == ["results.md"]
+
+
+def test_curve_band_is_mean_and_std_over_seeds_at_the_common_updates():
+    from drlhf_algos.benchmark.figures import _band
+
+    curves = [
+        {"update": np.array([0, 100, 200]), "reward_mean": np.array([0.0, 1.0, 2.0])},
+        {"update": np.array([0, 100, 200, 300]), "reward_mean": np.array([2.0, 3.0, 2.0, 9.0])},
+        {"update": np.array([100, 0, 200]), "reward_mean": np.array([2.0, 1.0, 2.0])},  # any order
+    ]
+    updates, mean, std = _band(curves, "reward_mean")
+    assert updates.tolist() == [0, 100, 200]
+    np.testing.assert_allclose(mean, [1.0, 2.0, 2.0])
+    np.testing.assert_allclose(std, [np.std([0, 2, 1]), np.std([1, 3, 2]), 0.0])
