@@ -6,7 +6,8 @@ CVaR_0.1 being the mean of the worst ``ceil(0.1 n)`` episodes (lowest rewards, h
 ``mean ± std`` of those per-run figures over the row's seeds. The std is the population std (``ddof=0``, numpy's
 default), so a single seed shows ``± 0``; pandas' ``.std()`` would give the sample std (``ddof=1``) instead. The
 best mean per column is marked (highest reward, lowest violations; ties all marked): bold in Markdown, a
-``<metric>_best`` column in CSV.
+``<metric>_best`` column in CSV. Below each table: the mean wall time per run and, where methods report them
+(``extra["stage_seconds"]``), the mean seconds of each stage.
 
 Outputs, written atomically into ``--out`` (default: the results folder): ``results.md``, ``results.csv`` (one row
 per table row, a plain CSV) and, unless ``--no-figures``, PNGs under ``figures/`` (:mod:`.figures`). The Markdown
