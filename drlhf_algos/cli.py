@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from pathlib import Path
 
 from drlhf_algos.benchmark.registry import PAPER_METHOD_NAMES, available_methods, resolve_method
 from drlhf_algos.benchmark.spec import PRESETS, RunSpec
@@ -43,13 +44,17 @@ def _specs(args) -> list[RunSpec]:
 
 
 def _run(args, specs: list[RunSpec]) -> int:
-    from drlhf_algos.benchmark.report import print_summary
+    from drlhf_algos.benchmark.execute import RESULT_FILE
+    from drlhf_algos.benchmark.report import build_tables, format_markdown
+    from drlhf_algos.benchmark.results import load_run
     from drlhf_algos.benchmark.sweep import run_sweep
 
     for dataset_id in sorted({s.dataset_id for s in specs}):
         ensure_dataset(dataset_id, args.mirror)
     results = run_sweep(specs, args.results, args.backend, args.workers, args.address, progress=not args.quiet)
-    print_summary(results)
+    records = [load_run(Path(args.results) / r["key"] / RESULT_FILE) for r in results]
+    print(format_markdown(build_tables(records)))
+    print(f"results in {args.results}/ (drlhf report {args.results} --out DIR for tables and figures)")
     return 0
 
 

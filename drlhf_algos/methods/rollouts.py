@@ -109,8 +109,9 @@ def record_paths(policy, env_id: str, env_kwargs: dict, n_episodes: int, seed: i
 def reward_map(data: PreferenceData, mean: np.ndarray, std: np.ndarray) -> dict | None:
     """Learned reward per discrete state (one-hot observations), or None for continuous observations.
 
-    Per state: the mean of the per-step means over the transitions from it, and the std of the mixture of their
-    Gaussians, ``sqrt(mean(std^2) + var(mean))`` (actions and contexts differ between those transitions).
+    Per state: the mean of the per-step means over the transitions from it, and the model's own spread there,
+    ``sqrt(mean(std^2))``. The spread of the means across those transitions (different actions and contexts) is
+    left out on purpose, so a point model shows no spread and the map shows only what the model is unsure of.
     """
     obs = data.observations
     if not (np.isin(obs, (0.0, 1.0)).all() and (obs.sum(1) == 1).all()):
@@ -119,10 +120,10 @@ def reward_map(data: PreferenceData, mean: np.ndarray, std: np.ndarray) -> dict 
     unique, inverse = np.unique(states, return_inverse=True)
     count = np.bincount(inverse)
     mu = np.bincount(inverse, mean) / count
-    second = np.bincount(inverse, std.astype(np.float64) ** 2 + mean.astype(np.float64) ** 2) / count
+    variance = np.bincount(inverse, std.astype(np.float64) ** 2) / count
     return {
         "state": unique.tolist(),
         "mean": mu.tolist(),
-        "std": np.sqrt(np.maximum(second - mu**2, 0.0)).tolist(),
+        "std": np.sqrt(variance).tolist(),
         "count": count.tolist(),
     }

@@ -109,4 +109,6 @@ def test_cli_bad_names_get_one_clear_error_listing_the_valid_ones(argv, message,
 def test_cli_bad_preset_lists_the_choices(capsys):
     with pytest.raises(SystemExit):
         main(["bench", "--preset", "huge"])
-    assert "invalid choice: 'huge' (choose from quick, paper, micro)" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "invalid choice: 'huge'" in err
+    assert all(name in err.split("choose from", 1)[1] for name in ("quick", "paper", "micro"))  # quoting varies
