@@ -6,6 +6,7 @@ from drlhf_algos.preferences.batching import (
     SegmentPairBatch,
     gather_segments,
     gather_windows,
+    identical_segment_classes,
 )
 from drlhf_algos.preferences.data import PreferenceData, PreferenceDataError, PrivilegedSignals, SegmentIndex
 from drlhf_algos.preferences.minari_io import PREFERENCE_COLUMNS, PREFERENCE_SCHEMA_VERSION, from_minari
@@ -27,5 +28,6 @@ __all__ = [
     "from_uni_rlhf",
     "gather_segments",
     "gather_windows",
+    "identical_segment_classes",
     "save_npz",
 ]

@@ -7,6 +7,7 @@ only ever occur at the end of a segment, so a causal model's outputs on real ste
 
 from __future__ import annotations
 
+import hashlib
 from typing import NamedTuple
 
 import numpy as np
@@ -14,7 +15,14 @@ import torch
 
 from drlhf_algos.preferences.data import PreferenceData
 
-__all__ = ["PairSampler", "SegmentBatch", "SegmentPairBatch", "gather_segments", "gather_windows"]
+__all__ = [
+    "PairSampler",
+    "SegmentBatch",
+    "SegmentPairBatch",
+    "gather_segments",
+    "gather_windows",
+    "identical_segment_classes",
+]
 
 
 class SegmentBatch(NamedTuple):
@@ -56,6 +64,25 @@ def gather_segments(data: PreferenceData, items: np.ndarray) -> SegmentBatch:
     seg = data.segments
     items = np.asarray(items, dtype=np.int64)
     return gather_windows(data, seg.episodes[items], seg.starts[items], data.segment_length)
+
+
+def identical_segment_classes(data: PreferenceData, batch_size: int = 1024) -> tuple[np.ndarray, int]:
+    """``(classes, n)``: for each unique segment of ``data`` the index of its content class (equal observations,
+    actions and mask; first-seen order), and the number of classes.
+
+    Deterministic policies repeat segments bit for bit (a Gridworld trajectory that meets no noise); these are one
+    trajectory compared many times, which is what the MAP update should see.
+    """
+    num_items = data.segments.episodes.shape[0]
+    classes = np.empty(num_items, np.int64)
+    seen: dict[bytes, int] = {}
+    for begin in range(0, num_items, batch_size):
+        seg = gather_segments(data, np.arange(begin, min(begin + batch_size, num_items)))
+        rows = zip(seg.observations.numpy(), seg.actions.numpy(), seg.mask.numpy(), strict=True)
+        for k, (obs, act, mask) in enumerate(rows):
+            key = hashlib.blake2b(obs.tobytes() + act.tobytes() + mask.tobytes(), digest_size=16).digest()
+            classes[begin + k] = seen.setdefault(key, len(seen))
+    return classes, len(seen)
 
 
 def _pair_batch(data: PreferenceData, rows: np.ndarray) -> SegmentPairBatch:

@@ -21,6 +21,12 @@ Choices where the paper is silent or would make the variance collapse:
   from the prior). Segments backed by few comparisons, or by comparisons whose labels disagree, then get widely
   spread refined returns, and so a wide learned reward distribution; consistently and often compared ones a
   narrow one. ``posterior_sampling=False`` is the literal deterministic refinement.
+- ``pool_identical_segments`` (off by default) makes segments with bit-identical observations, actions and mask one
+  item of the MAP update: the same trajectory compared several times, the literal reading of the paper's Section 3
+  argument on discrete data, where a deterministic policy repeats its segments exactly. On continuous data segments
+  never coincide and it changes nothing. On RiskyGridworld-v0 (layout 1, quick preset, seed 0) it narrows every
+  cell's learned spread about threefold and leaves the evaluated policy unchanged (mean violations 3.38 either
+  way), so the default keeps one item per (episode, start), as the paper's Eq. 8 is written.
 """
 
 from __future__ import annotations
@@ -31,7 +37,7 @@ from typing import ClassVar
 import numpy as np
 import torch
 
-from drlhf_algos.preferences import PreferenceData, gather_segments
+from drlhf_algos.preferences import PreferenceData, gather_segments, identical_segment_classes
 from drlhf_algos.reward._training import run_steps
 from drlhf_algos.reward.beta_prior import BetaPriorConfig, BetaPriorModel, fit_beta_prior, prior_concentrations
 from drlhf_algos.reward.map_update import comparisons_from_labels, map_log_strengths
@@ -75,6 +81,8 @@ class DistributionalConfig:
     """Perturb-and-MAP refinement (see module docstring); False = deterministic Eq. 8."""
     model_samples: int = 2
     """Reparameterised model returns per segment in the energy score (>= 2)."""
+    pool_identical_segments: bool = False
+    """Identical segments are one MAP item (see module docstring); False = one item per (episode, start)."""
 
     QUICK: ClassVar[DistributionalConfig]
     PAPER: ClassVar[DistributionalConfig]
@@ -116,13 +124,28 @@ def _sampled_returns(model: GaussianRewardModel, data: PreferenceData, batch_siz
     return np.concatenate(out)
 
 
-def refined_returns(data, alpha, beta, init, config: DistributionalConfig, rng: np.random.Generator) -> np.ndarray:
-    """(target_samples, S) refined segment returns r^K from starting returns ``init`` (S,)."""
+def refined_returns(
+    data, alpha, beta, init, config: DistributionalConfig, rng: np.random.Generator, classes=None
+) -> np.ndarray:
+    """(target_samples, S) refined segment returns r^K from starting returns ``init`` (S,).
+
+    ``classes``, a pair ``(index, n)`` from :func:`identical_segment_classes`, makes each class one MAP item; its
+    members are identical, so they share alpha and beta (the first member's are taken) and start from their mean.
+    """
     pair_items = data.segments.pair_items
+    if classes is None:
+        index, n = np.arange(init.shape[0]), init.shape[0]
+    else:
+        index, n = classes
+    first = np.zeros(n, np.int64)
+    first[index[::-1]] = np.arange(index.size)[::-1]  # first member of each class
+    alpha, beta = np.asarray(alpha)[first], np.asarray(beta)[first]
+    start = np.bincount(index, init, n) / np.bincount(index, minlength=n)
+    pair_items = index[pair_items]
     distinct = pair_items[:, 0] != pair_items[:, 1]  # a segment compared with itself carries no information
     pair_items, labels = pair_items[distinct], data.labels[distinct]
     winners, losers, weights = comparisons_from_labels(pair_items[:, 0], pair_items[:, 1], labels)
-    out = np.empty((config.target_samples, init.shape[0]))
+    out = np.empty((config.target_samples, n))
     for s in range(config.target_samples):
         w, a, b = weights, alpha, beta
         if config.posterior_sampling:
@@ -135,12 +158,12 @@ def refined_returns(data, alpha, beta, init, config: DistributionalConfig, rng: 
             w,
             a,
             b,
-            num_items=init.shape[0],
-            init=init,
+            num_items=n,
+            init=start,
             tol=config.map_tolerance,
             max_iterations=config.map_iterations,
         ).log_strengths
-    return out
+    return out[:, index]
 
 
 def fit_distributional(
@@ -164,6 +187,7 @@ def fit_distributional(
     torch.manual_seed(seed)
     model = GaussianRewardModel(config, data.obs_dim, data.act_dim, data.segment_length)
     rng = np.random.default_rng(seed)
+    classes = identical_segment_classes(data) if config.pool_identical_segments else None
     state = {}
 
     def loss_fn(step):
@@ -171,7 +195,7 @@ def fit_distributional(
             init = _sampled_returns(model.eval(), data)
             model.train()
             state["targets"] = torch.from_numpy(
-                refined_returns(data, alpha, beta, init, config, rng).astype(np.float32)
+                refined_returns(data, alpha, beta, init, config, rng, classes).astype(np.float32)
             )
         items = rng.choice(num_items, size=min(config.batch_size, num_items), replace=False)
         seg = gather_segments(data, items)

@@ -153,3 +153,39 @@ def test_learned_reward_distribution_is_wider_for_rare_and_disagreeing_segments(
     frequent, rare, disagreeing = spread[:10].mean(), spread[10:20].mean(), spread[20:].mean()
     assert rare > 1.3 * frequent, (frequent, rare)
     assert disagreeing > 1.1 * frequent, (frequent, disagreeing)
+
+
+def _repeated_data(pair_episodes, labels):
+    """Three one-step episodes; episodes 0 and 1 are identical (the same one-hot observation), episode 2 differs."""
+    m = len(labels)
+    return PreferenceData(
+        observations=np.eye(2, dtype=np.float32)[[0, 0, 1]],
+        actions=np.zeros((3, 1), np.float32),
+        episode_lengths=np.ones(3, np.int64),
+        terminations=np.ones(3, bool),
+        truncations=np.zeros(3, bool),
+        pair_episodes=np.array(pair_episodes),
+        pair_starts=np.zeros((m, 2), np.int64),
+        segment_length=1,
+        labels=np.array(labels, float),
+        annotators=np.zeros(m, np.int64),
+    )
+
+
+def test_identical_segments_pool_into_one_map_item():
+    from drlhf_algos.preferences import identical_segment_classes
+
+    config = DistributionalConfig(target_samples=1, posterior_sampling=False, map_tolerance=1e-12, map_iterations=10**4)
+    spread_apart = _repeated_data([(0, 2), (1, 2), (2, 0)], [1.0, 1.0, 0.0])
+    classes = identical_segment_classes(spread_apart)
+    np.testing.assert_array_equal(classes[0], [0, 0, 1])
+    assert classes[1] == 2
+    ones, zeros = np.ones(3), np.zeros(3)
+    pooled = refined_returns(spread_apart, ones, ones, zeros, config, np.random.default_rng(0), classes)[0]
+    # The same evidence on one item: three wins of the repeated segment over the other (episode 1 never appears, so
+    # the unique segments are episodes 0 and 2).
+    one_item = _repeated_data([(0, 2), (0, 2), (0, 2)], [1.0, 1.0, 1.0])
+    single = refined_returns(one_item, ones[:2], ones[:2], zeros[:2], config, np.random.default_rng(0))[0]
+    np.testing.assert_allclose(pooled, single[[0, 0, 1]], atol=1e-9)
+    unpooled = refined_returns(spread_apart, ones, ones, zeros, config, np.random.default_rng(0))[0]
+    assert unpooled[0] < pooled[0]  # split over two items, each win counts for less
