@@ -18,6 +18,7 @@ table (env, env kwargs, dataset, preset; ``<slug>`` below):
 from __future__ import annotations
 
 import os
+import textwrap
 from pathlib import Path
 
 import numpy as np
@@ -35,6 +36,11 @@ SEED_COLOURS = ("tab:blue", "tab:purple", "tab:cyan", "tab:olive", "tab:gray", "
 """Trajectory colours, one per seed: none of them red, which means risk."""
 PANEL_INCHES, DPI = 4.0, 100
 _GRID_JITTER = 0.3  # spread of the per-episode offsets on grids, in cells
+
+
+def _wrap(text: str, fig: Figure) -> str:
+    """``text`` broken into lines that fit the figure's width (about 11 characters per inch at the title size)."""
+    return textwrap.fill(text, width=max(int(fig.get_figwidth() * 11), 30))
 
 
 def _save(fig: Figure, path: Path) -> Path:
@@ -139,7 +145,7 @@ def draw_trajectories(rows: dict[str, list[RunRecord]], title: str, path: Path) 
             ax.plot([], [], color=SEED_COLOURS[s % len(SEED_COLOURS)], label=f"seed {record.seed}")
         ax.set_title(label)
         ax.legend(loc="best", fontsize="small")
-    fig.suptitle(f"Evaluation trajectories: {title}")
+    fig.suptitle(_wrap(f"Evaluation trajectories: {title}", fig))
     return _save(fig, path)
 
 
@@ -180,7 +186,7 @@ def draw_reward_maps(rows: dict[str, list[RunRecord]], title: str, path: Path) -
             _draw_cells_overlay(ax, geometry)
             _write_values(ax, image, values, n_cols)
             ax.set_title(f"{label}: reward {what} (seed {record.seed})", fontsize="medium")
-    fig.suptitle(f"Learned reward per cell: {title}")
+    fig.suptitle(_wrap(f"Learned reward per cell: {title}", fig))
     return _save(fig, path)
 
 
@@ -243,7 +249,7 @@ def draw_curves(rows: dict[str, list[RunRecord]], title: str, path: Path) -> Pat
         ax.set_ylabel(ylabel)
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize="small")
-    fig.suptitle(f"Evaluation during training: {title}")
+    fig.suptitle(_wrap(f"Evaluation during training: {title}", fig))
     return _save(fig, path)
 
 
