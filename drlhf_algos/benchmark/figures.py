@@ -133,18 +133,20 @@ def draw_trajectories(rows: dict[str, list[RunRecord]], title: str, path: Path) 
     geometry = _geometry([r for runs in rows.values() for r in runs])
     fig, axes = _panel_grid(len(drawn))
     jitter = geometry is not None and geometry.get("kind") == "grid"
+    seeds = sorted({record.seed for runs in drawn.values() for record in runs})
+    colour_of = {seed: SEED_COLOURS[i % len(SEED_COLOURS)] for i, seed in enumerate(seeds)}
     for ax, (label, runs) in zip(axes, drawn.items(), strict=True):
         if geometry is not None:
             draw_geometry(ax, geometry)
-        for s, record in enumerate(runs):
+        for record in runs:
             episodes = _episodes(record)
             for e, points in enumerate(episodes):
                 offset = _GRID_JITTER * ((e + 0.5) / len(episodes) - 0.5) if jitter else 0.0
-                colour = SEED_COLOURS[s % len(SEED_COLOURS)]
-                ax.plot(*(points + offset).T, color=colour, alpha=0.7, linewidth=1.2, zorder=3)
-            ax.plot([], [], color=SEED_COLOURS[s % len(SEED_COLOURS)], label=f"seed {record.seed}")
+                ax.plot(*(points + offset).T, color=colour_of[record.seed], alpha=0.7, linewidth=1.2, zorder=3)
         ax.set_title(label)
-        ax.legend(loc="best", fontsize="small")
+    # One legend for the figure, outside the panels: inside, it would hide the start, the goal or the paths.
+    handles = [axes[0].plot([], [], color=colour_of[seed])[0] for seed in seeds]
+    fig.legend(handles, [f"seed {seed}" for seed in seeds], loc="outside lower center", ncols=len(seeds))
     fig.suptitle(_wrap(f"Evaluation trajectories: {title}", fig))
     return _save(fig, path)
 

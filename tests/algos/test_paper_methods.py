@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
@@ -66,14 +68,18 @@ def test_overrides_reach_the_configs_and_bad_ones_name_the_field():
 
 
 @pytest.mark.slow
-def test_local_and_ray_backends_give_identical_metrics(minari_root, tmp_path, monkeypatch):
+def test_local_and_ray_backends_give_identical_metrics(minari_root, tmp_path, monkeypatch, capsys):
     pytest.importorskip("ray")
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(minari_root))
-    specs = [_spec(m, s) for m in ("RLHF", "D-RLHF") for s in (0, 1)]
-    local = run_sweep(specs, str(tmp_path / "local"), n_workers=2, progress=False)
-    remote = run_sweep(specs, str(tmp_path / "ray"), backend="ray", n_workers=2, progress=False)
-    for a, b in zip(local, remote, strict=True):
-        assert a["key"] == b["key"]
+    argv = ["bench", "--dataset", DATASET, "--methods", "RLHF", "D-RLHF", "--seeds", "0", "1", "--preset", "micro"]
+    argv += ["--workers", "2", "--quiet"]
+    assert main([*argv, "--results", str(tmp_path / "local")]) == 0
+    assert main([*argv, "--results", str(tmp_path / "ray"), "--backend", "ray"]) == 0
+    local = {p.parent.name: json.loads(p.read_text()) for p in (tmp_path / "local").glob("*/result.json")}
+    remote = {p.parent.name: json.loads(p.read_text()) for p in (tmp_path / "ray").glob("*/result.json")}
+    assert len(local) == 4 and local.keys() == remote.keys()
+    for key, a in local.items():
+        b = remote[key]
         np.testing.assert_array_equal(a["episode_rewards"], b["episode_rewards"])
         np.testing.assert_array_equal(a["episode_violations"], b["episode_violations"])
         assert a["extra"]["curve"] == b["extra"]["curve"]
