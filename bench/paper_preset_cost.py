@@ -45,7 +45,9 @@ def _seconds(fn) -> float:
 
 
 def _per_step(fit, config) -> float:
-    """Seconds per optimiser step: (t(LONG steps) - t(SHORT steps)) / (LONG - SHORT)."""
+    """Seconds per optimiser step: (t(LONG steps) - t(SHORT steps)) / (LONG - SHORT), after a warm-up fit (the
+    first fit of a process pays one-off costs that would otherwise land on the short fit)."""
+    fit(dataclasses.replace(config, steps=SHORT))
     short = _seconds(lambda: fit(dataclasses.replace(config, steps=SHORT)))
     long = _seconds(lambda: fit(dataclasses.replace(config, steps=LONG)))
     return max(long - short, 0.0) / (LONG - SHORT)

@@ -23,13 +23,14 @@ def _init_worker() -> None:
     torch.set_num_threads(1)
 
 
-def run_local(specs: Iterable[RunSpec], results_dir: str, n_workers: int) -> Iterator[dict]:
-    """Yield results as they finish; ``n_workers == 1`` runs in this process."""
+def run_local(specs: Iterable[RunSpec], results_dir: str, n_workers: int, progress: bool = False) -> Iterator[dict]:
+    """Yield results as they finish; ``n_workers == 1`` runs in this process, and only then may a run draw its own
+    progress bars (``progress``): bars from several worker processes would overwrite each other."""
     specs = list(specs)
     if n_workers <= 1:
         _init_worker()
         for spec in specs:
-            yield execute(spec, results_dir)
+            yield execute(spec, results_dir, progress=progress)
         return
     # spawn, not fork: forking a process that already holds torch/OpenMP thread pools can deadlock.
     ctx = mp.get_context("spawn")
@@ -72,7 +73,11 @@ def run_ray(specs: Iterable[RunSpec], results_dir: str, address: str | None, n_w
 
 def get_backend(name: str) -> Callable[..., Iterator[dict]]:
     if name == "local":
-        return lambda specs, results_dir, n_workers, address=None: run_local(specs, results_dir, n_workers)
+        return lambda specs, results_dir, n_workers, address=None, progress=False: run_local(
+            specs, results_dir, n_workers, progress
+        )
     if name == "ray":
-        return lambda specs, results_dir, n_workers, address=None: run_ray(specs, results_dir, address, n_workers)
+        return lambda specs, results_dir, n_workers, address=None, progress=False: run_ray(
+            specs, results_dir, address, n_workers
+        )
     raise ValueError(f"unknown backend {name!r}; valid: {list(BACKENDS)}")

@@ -29,7 +29,7 @@ def run_sweep(
 
         bar = tqdm(total=len(todo), desc="runs", unit="run")
     try:
-        for result in runner(todo, results_dir, n_workers, address=address):
+        for result in runner(todo, results_dir, n_workers, address=address, progress=bar is not None):
             if bar is not None:
                 bar.set_postfix_str(f"{result['spec']['method']} seed {result['spec']['seed']}")
                 bar.update()

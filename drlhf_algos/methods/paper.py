@@ -6,6 +6,7 @@ the env id for evaluation, so a third-party method gets exactly the same data, s
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import hashlib
 import json
@@ -66,7 +67,8 @@ class PaperMethod:
         acting = functools.partial(self._policy, learner, model, data.num_actions)
         evaluator = functools.partial(evaluate, env_id_or_factory=functools.partial(make_env, spec.env_id, env_kwargs))
         curve = _Curve(context.workdir / "curve.json", budget, acting, evaluator, spec.seed)
-        train(learner, dataset, source, budget.train, spec.seed, run_dir=context.workdir / "offline", on_update=curve)
+        schedule = dataclasses.replace(budget.train, progress=context.progress)
+        train(learner, dataset, source, schedule, spec.seed, run_dir=context.workdir / "offline", on_update=curve)
         stages["offline_rl"] = time.perf_counter() - clock
 
         clock = time.perf_counter()

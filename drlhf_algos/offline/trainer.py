@@ -132,4 +132,4 @@ def _progress(config: TrainConfig, start: int):
         return None
     from tqdm.auto import tqdm
 
-    return tqdm(total=config.n_updates, initial=start, desc="offline updates")
+    return tqdm(total=config.n_updates, initial=start, desc="offline updates", leave=False)

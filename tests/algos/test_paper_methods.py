@@ -118,3 +118,11 @@ def test_cli_bad_preset_lists_the_choices(capsys):
     err = capsys.readouterr().err
     assert "invalid choice: 'huge'" in err
     assert all(name in err.split("choose from", 1)[1] for name in ("quick", "paper", "micro"))  # quoting varies
+
+
+def test_cli_train_shows_run_and_training_progress(minari_root, tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(minari_root))
+    argv = ["train", "--dataset", DATASET, "--method", "RLHF", "--preset", "micro", "--results", str(tmp_path)]
+    assert main(argv) == 0
+    err = capsys.readouterr().err
+    assert "runs" in err and "offline updates" in err
