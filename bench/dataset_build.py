@@ -80,7 +80,7 @@ def timed(fn, *args) -> tuple[float, float]:
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--env-id", default="RiskyGridworld-v0")
-    parser.add_argument("--kwargs", default='{"layout": 1}', help="env kwargs as JSON")
+    parser.add_argument("--kwargs", default="{}", help='env kwargs as JSON, e.g. {"layout": 2}')
     parser.add_argument("--episodes", type=int, default=100, help="episodes per policy")
     parser.add_argument("--queries", type=int, default=2000)
     parser.add_argument("--segment-length", type=int, default=8)
