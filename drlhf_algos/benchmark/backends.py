@@ -23,9 +23,12 @@ def _init_worker() -> None:
     torch.set_num_threads(1)
 
 
-def run_local(specs: Iterable[RunSpec], results_dir: str, n_workers: int, progress: bool = False) -> Iterator[dict]:
+def run_local(
+    specs: Iterable[RunSpec], results_dir: str, n_workers: int, address: str | None = None, progress: bool = False
+) -> Iterator[dict]:
     """Yield results as they finish; ``n_workers == 1`` runs in this process, and only then may a run draw its own
-    progress bars (``progress``): bars from several worker processes would overwrite each other."""
+    progress bars (``progress``): bars from several worker processes would overwrite each other. ``address`` is
+    accepted for the common backend signature and ignored."""
     specs = list(specs)
     if n_workers <= 1:
         _init_worker()
@@ -45,8 +48,11 @@ def _ray_execute(spec: dict, results_dir: str) -> dict:
     return execute(spec, results_dir)
 
 
-def run_ray(specs: Iterable[RunSpec], results_dir: str, address: str | None, n_workers: int) -> Iterator[dict]:
+def run_ray(
+    specs: Iterable[RunSpec], results_dir: str, n_workers: int, address: str | None = None, progress: bool = False
+) -> Iterator[dict]:
     """Yield results as they finish on Ray; ``address=None`` starts a local Ray instance with ``n_workers`` CPUs.
+    Runs draw no progress bars of their own on Ray (``progress`` is ignored).
 
     Workers write results to ``results_dir``, so it must be a path every node sees (a shared filesystem).
     """
@@ -72,12 +78,8 @@ def run_ray(specs: Iterable[RunSpec], results_dir: str, address: str | None, n_w
 
 
 def get_backend(name: str) -> Callable[..., Iterator[dict]]:
-    if name == "local":
-        return lambda specs, results_dir, n_workers, address=None, progress=False: run_local(
-            specs, results_dir, n_workers, progress
-        )
-    if name == "ray":
-        return lambda specs, results_dir, n_workers, address=None, progress=False: run_ray(
-            specs, results_dir, address, n_workers
-        )
-    raise ValueError(f"unknown backend {name!r}; valid: {list(BACKENDS)}")
+    """The runner ``(specs, results_dir, n_workers, address=None, progress=False) -> results`` of a backend."""
+    runners = {"local": run_local, "ray": run_ray}
+    if name not in runners:
+        raise ValueError(f"unknown backend {name!r}; valid: {list(BACKENDS)}")
+    return runners[name]

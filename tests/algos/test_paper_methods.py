@@ -68,7 +68,7 @@ def test_overrides_reach_the_configs_and_bad_ones_name_the_field():
 
 
 @pytest.mark.slow
-def test_local_and_ray_backends_give_identical_metrics(minari_root, tmp_path, monkeypatch, capsys):
+def test_local_and_ray_backends_give_identical_metrics(minari_root, tmp_path, monkeypatch):
     pytest.importorskip("ray")
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(minari_root))
     argv = ["bench", "--dataset", DATASET, "--methods", "RLHF", "D-RLHF", "--seeds", "0", "1", "--preset", "micro"]
