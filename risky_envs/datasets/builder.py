@@ -6,7 +6,9 @@ episodes or queries the others use):
 - episode ``j`` of policy ``i`` resets with ``derive_seed(seed, 0, i, j)``;
 - policy ``i`` is built with ``derive_seed(seed, 1, i)``;
 - segment pairs are drawn from ``default_rng(SeedSequence([seed, 2]))``;
-- labels (annotator choice and every oracle draw) from ``default_rng(SeedSequence([seed, 3]))``.
+- labels (annotator choice and every oracle draw) from ``default_rng(SeedSequence([seed, 3]))``;
+- the uniform-random policy behind ``ref_min_score`` (:mod:`risky_envs.datasets.reference`): its episode ``j``
+  resets with ``derive_seed(seed, 4, j)``, its action space is seeded with ``derive_seed(seed, 5)``.
 
 Episodes are stored policy by policy: ids ``i * N .. (i + 1) * N - 1`` belong to policy ``i``; each Minari
 episode also carries a ``policy`` attribute in its episode metadata.
@@ -22,7 +24,7 @@ import gymnasium as gym
 import numpy as np
 
 import risky_envs
-from risky_envs.datasets import install, manifest, queries, table
+from risky_envs.datasets import install, manifest, queries, reference, table
 from risky_envs.datasets.collect import Episode, run_episode
 from risky_envs.datasets.recipe import Recipe, load_recipe
 
@@ -83,7 +85,8 @@ def build(recipe: Recipe | str, *, progress: bool = False, make_policy=None) -> 
         with install.staging_dir(recipe.dataset_id, root) as stage:
             episodes, variants, classes = collect(recipe, progress, make_policy)
             prefs, skipped = label(recipe, episodes, variants)
-            _write(stage, recipe, episodes, variants, classes, prefs, skipped)
+            references = reference.reference_metadata(recipe, episodes, variants)
+            _write(stage, recipe, episodes, variants, classes, prefs, skipped, references)
             return install.install_staged(stage / recipe.dataset_id, recipe.dataset_id, root)
 
 
@@ -97,7 +100,7 @@ def _check_same_recipe(folder: Path, recipe: Recipe) -> Path:
     return folder
 
 
-def _write(stage: Path, recipe: Recipe, episodes, variants, classes, prefs, skipped: int) -> None:
+def _write(stage: Path, recipe: Recipe, episodes, variants, classes, prefs, skipped: int, references: dict) -> None:
     import minari
 
     env = gym.make(recipe.env_id, **recipe.env_kwargs)
@@ -115,7 +118,7 @@ def _write(stage: Path, recipe: Recipe, episodes, variants, classes, prefs, skip
     storage = dataset.storage
     storage.update_episode_metadata([{"policy": v} for v in variants])
     sha = table.write_csv(storage.data_path / table.FILE_NAME, prefs)
-    storage.update_metadata(_metadata(recipe, classes, sha, skipped))
+    storage.update_metadata({**_metadata(recipe, classes, sha, skipped), **references})
 
 
 def _metadata(recipe: Recipe, classes: list[str], preference_sha256: str, skipped: int) -> dict:
@@ -130,6 +133,8 @@ def _metadata(recipe: Recipe, classes: list[str], preference_sha256: str, skippe
         "policy_seed": "derive_seed(recipe_seed, 1, policy_index)",
         "query_rng": "default_rng(SeedSequence([recipe_seed, 2]))",
         "label_rng": "default_rng(SeedSequence([recipe_seed, 3]))",
+        "random_policy_reset_seed": "derive_seed(recipe_seed, 4, episode_index)",
+        "random_policy_action_seed": "derive_seed(recipe_seed, 5)",
     }
     return {
         "preference_schema_version": table.SCHEMA_VERSION,

@@ -27,10 +27,22 @@ def _list(args) -> int:
     return 0
 
 
+def _warn_if_other_stack(dataset_id: str, manifest_path: str | None = None, then: str = "") -> None:
+    """Print :func:`~risky_envs.datasets.manifest.stack_warning` for ``dataset_id`` (and ``then``) to stderr."""
+    from risky_envs.datasets import manifest
+    from risky_envs.datasets.downloader import pinned_manifest_path
+
+    entry = manifest.read_manifest(Path(manifest_path or pinned_manifest_path()))["datasets"].get(dataset_id)
+    message = manifest.stack_warning(dataset_id, entry)
+    if message:
+        print(f"{message}{then}", file=sys.stderr)
+
+
 def _build(args) -> int:
     from risky_envs.datasets.builder import build
 
     for dataset_id in args.dataset_ids:
+        _warn_if_other_stack(dataset_id)
         start = time.perf_counter()
         path = build(dataset_id, progress=not args.quiet)
         print(f"{path}  ({time.perf_counter() - start:.1f} s)")
@@ -78,6 +90,7 @@ def _checksum(args) -> int:
     for dataset_id in args.dataset_ids:
         if not install.is_installed(dataset_id):
             raise FileNotFoundError(f"{dataset_id} is not installed (build or download it first)")
+        _warn_if_other_stack(dataset_id, args.manifest, " Pinning now records the installed versions instead.")
         entry = manifest.entry_for(install.dataset_dir(dataset_id))
         manifest.write_entry(path, dataset_id, entry)
         print(f"pinned {dataset_id} in {path}: content {entry['content_sha256']}")

@@ -4,7 +4,8 @@ A manifest entry pins, for one dataset id, the sha256 and size of every file und
 relative to it, e.g. ``data/main_data.hdf5``), a content hash over the episode arrays and the preference table
 (independent of HDF5's byte layout) and the library versions the files were built with. HDF5 files are
 byte-reproducible here (h5py writes no timestamps unless ``track_times`` is asked for, and Minari never asks),
-so the file hashes are what downloads are verified against.
+so the file hashes are what downloads are verified against. MuJoCo's output changes between releases, so a
+rebuild matches only on the recorded versions: :func:`stack_warning` says when the installed ones differ.
 """
 
 from __future__ import annotations
@@ -19,6 +20,8 @@ import numpy as np
 
 MANIFEST_FORMAT = 1
 LIBRARIES = ("gymnasium", "gymnasium-robotics", "mujoco", "minari", "h5py", "numpy", "risky-rlhf")
+CONSTRAINTS = "constraints/datasets.txt"
+"""The pip constraints file (in the source tree) pinning the versions the published manifest was built with."""
 
 
 def library_versions() -> dict[str, str]:
@@ -30,6 +33,32 @@ def library_versions() -> dict[str, str]:
         except importlib.metadata.PackageNotFoundError:
             versions[name] = "not installed"
     return versions
+
+
+def version_mismatches(pinned: dict[str, str], installed: dict[str, str] | None = None) -> dict[str, tuple[str, str]]:
+    """``{package: (pinned version, installed version)}`` for every recorded package whose versions differ."""
+    installed = library_versions() if installed is None else installed
+    return {
+        name: (pinned[name], installed.get(name, "not installed"))
+        for name in sorted(pinned)
+        if pinned[name] != installed.get(name, "not installed")
+    }
+
+
+def stack_warning(dataset_id: str, entry: dict | None, installed: dict[str, str] | None = None) -> str | None:
+    """A warning naming the packages whose installed versions differ from those ``entry`` was pinned with; None
+    when they agree or there is no entry. MuJoCo and HDF5 output is bit-reproducible only on one stack."""
+    if entry is None:
+        return None
+    diff = version_mismatches(entry.get("versions", {}), installed)
+    if not diff:
+        return None
+    packages = ", ".join(f"{name} {now} (pinned {then})" for name, (then, now) in diff.items())
+    return (
+        f"warning: {dataset_id} was pinned on another library stack; installed: {packages}. A rebuild here will "
+        f"not match the pinned checksums. `risky-envs datasets download {dataset_id}` installs the pinned bytes; "
+        f"to rebuild them, install the pinned versions (in a source checkout: pip install -e . -c {CONSTRAINTS})."
+    )
 
 
 def sha256_file(path: Path) -> str:

@@ -97,6 +97,11 @@ class Recipe:
     """Root of every seed of the build (episodes, policies, query sampling, labels)."""
     description: str = ""
     """Free text stored in the Minari metadata."""
+    reference_episodes: int = 100
+    """Episodes of the uniform-random policy whose mean return is the metadata's ``ref_min_score``."""
+    cost_threshold: float | None = None
+    """Violations per episode allowed (the normalised cost's threshold); None: the env's default
+    (``risky_envs.datasets.reference.COST_THRESHOLDS``)."""
 
     def __post_init__(self):
         _check_recipe(self)
@@ -159,7 +164,7 @@ def _check_recipe(r: Recipe) -> None:
         raise RecipeError(f"dataset_id: expected 'namespace/name-vN' (namespace 2+ characters), got {r.dataset_id!r}")
     _check_type("env_id", r.env_id, str, "a string")
     _check_type("env_kwargs", r.env_kwargs, dict, "an object")
-    for name in ("episodes_per_policy", "num_queries", "segment_length"):
+    for name in ("episodes_per_policy", "num_queries", "segment_length", "reference_episodes"):
         value = getattr(r, name)
         _check_type(name, value, int, "a positive integer")
         if value < 1:
@@ -173,6 +178,10 @@ def _check_recipe(r: Recipe) -> None:
     if len(set(policies)) != len(policies):
         raise RecipeError(f"policies: expected distinct variant names, got {list(r.policies)!r}")
     _check_type("description", r.description, str, "a string")
+    if r.cost_threshold is not None:
+        _check_type("cost_threshold", r.cost_threshold, (int, float), "a number >= 0 or null")
+        if not math.isfinite(r.cost_threshold) or r.cost_threshold < 0:
+            raise RecipeError(f"cost_threshold: expected a number >= 0 or null, got {r.cost_threshold!r}")
     if not isinstance(r.annotators, tuple) or not r.annotators:
         raise RecipeError("annotators: expected a non-empty tuple of AnnotatorSpec")
     for i, a in enumerate(r.annotators):

@@ -11,6 +11,7 @@ import gymnasium as gym
 import minari
 import numpy as np
 import pytest
+from test_reference import check_normalised_scores
 
 from risky_envs.datasets import manifest
 from risky_envs.datasets.builder import build
@@ -54,6 +55,7 @@ def test_tiny_recipe_builds_reproducibly(dataset_id, tmp_path, monkeypatch):
         np.testing.assert_array_equal(ep.infos["cost"], ep.infos["in_risky_region"].astype(float))
     summary = summarize(dataset_id)
     assert summary["policies"]["risky"]["mean_violations"] > summary["policies"]["risk_averse"]["mean_violations"]
+    check_normalised_scores(dataset_id)
 
     pinned = manifest.read_manifest(REPO_DATASETS / "manifest.json")["datasets"].get(dataset_id)
     if pinned is None or pinned["versions"] != manifest.library_versions():
