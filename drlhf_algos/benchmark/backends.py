@@ -5,6 +5,7 @@ from __future__ import annotations
 import concurrent.futures as cf
 import multiprocessing as mp
 import os
+import sys
 from collections.abc import Callable, Iterable, Iterator
 
 from drlhf_algos.benchmark.execute import execute
@@ -43,16 +44,28 @@ def run_local(
             yield future.result()
 
 
-def _ray_execute(spec: dict, results_dir: str) -> dict:
+def describe_run(spec: dict) -> str:
+    """``<method> seed <seed> on <dataset id> (<preset>)``: how progress lines name a run."""
+    return f"{spec['method']} seed {spec['seed']} on {spec['dataset_id']} ({spec['preset']})"
+
+
+def _ray_execute(spec: dict, results_dir: str, progress: bool = False) -> dict:
     _init_worker()
+    if progress:  # forwarded to the driver by Ray (log_to_driver), prefixed with the worker's pid
+        print(f"started {describe_run(spec)}", flush=True)
     return execute(spec, results_dir)
+
+
+def _finished_line(done: int, total: int, result: dict) -> str:
+    return f"finished {done}/{total}: {describe_run(result['spec'])} in {result['wall_time_s']:.1f} s"
 
 
 def run_ray(
     specs: Iterable[RunSpec], results_dir: str, n_workers: int, address: str | None = None, progress: bool = False
 ) -> Iterator[dict]:
     """Yield results as they finish on Ray; ``address=None`` starts a local Ray instance with ``n_workers`` CPUs.
-    Runs draw no progress bars of their own on Ray (``progress`` is ignored).
+    Runs draw no progress bars on Ray; with ``progress`` each run prints a line when it starts (on its worker,
+    forwarded by Ray) and the driver one when it finishes (``finished 3/28: D-RLHF seed 1 on ... in 212.0 s``).
 
     Workers write results to ``results_dir``, so it must be a path every node sees (a shared filesystem).
     """
@@ -63,15 +76,21 @@ def run_ray(
     started_here = not ray.is_initialized()
     if started_here:
         if address:
-            ray.init(address=address, log_to_driver=False)
+            ray.init(address=address, log_to_driver=progress)
         else:
-            ray.init(num_cpus=max(n_workers, 1), include_dashboard=False, log_to_driver=False)
+            ray.init(num_cpus=max(n_workers, 1), include_dashboard=False, log_to_driver=progress)
     try:
         remote = ray.remote(num_cpus=1)(_ray_execute)
-        pending = [remote.remote(spec.to_dict(), os.path.abspath(results_dir)) for spec in specs]
+        pending = [remote.remote(spec.to_dict(), os.path.abspath(results_dir), progress) for spec in specs]
+        total = len(pending)
         while pending:
             done, pending = ray.wait(pending, num_returns=1)
-            yield ray.get(done[0])
+            result = ray.get(done[0])
+            if progress:
+                from tqdm.auto import tqdm
+
+                tqdm.write(_finished_line(total - len(pending), total, result), file=sys.stderr)  # above the runs bar
+            yield result
     finally:
         if started_here:
             ray.shutdown()

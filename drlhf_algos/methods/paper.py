@@ -87,7 +87,7 @@ class PaperMethod:
         path = cache / f"{hashlib.sha256(key.encode()).hexdigest()[:16]}.pt"
         if path.exists():
             return load_model(path)
-        model = fit_reward_model(self.reward_method, data, config, seed=spec.seed)
+        model = fit_reward_model(self.reward_method, data, config, seed=spec.seed, progress=context.progress)
         cache.mkdir(parents=True, exist_ok=True)
         save_model(model, path)
         return load_model(path)  # identical predictions to a later cache hit (eval mode, same weights)

@@ -16,6 +16,7 @@ from __future__ import annotations
 import dataclasses
 
 from drlhf_algos.preferences import PreferenceData
+from drlhf_algos.reward._training import progress_bars
 from drlhf_algos.reward.bradley_terry import BradleyTerryConfig, fit_bradley_terry
 from drlhf_algos.reward.distributional import DistributionalConfig, fit_distributional
 from drlhf_algos.reward.ensemble import EnsembleConfig, fit_ensemble
@@ -42,9 +43,17 @@ def reward_config(method: str, preset: str = "quick"):
     raise ValueError(f"method: expected one of {REWARD_METHODS}, got {method!r}")
 
 
-def fit_reward_model(method: str, data: PreferenceData, config=None, seed: int = 0, preset: str = "quick"):
-    """Fit ``method`` on ``data`` with ``config`` (default: the ``preset`` config of the method)."""
+def fit_reward_model(
+    method: str, data: PreferenceData, config=None, seed: int = 0, preset: str = "quick", progress: bool = False
+):
+    """Fit ``method`` on ``data`` with ``config`` (default: the ``preset`` config of the method); ``progress``
+    draws a tqdm bar per optimisation loop (steps and loss)."""
     config = config if config is not None else reward_config(method, preset)
+    with progress_bars(progress):
+        return _fit(data, config, seed)
+
+
+def _fit(data: PreferenceData, config, seed: int):
     if isinstance(config, BradleyTerryConfig):
         return fit_bradley_terry(data, config, seed)
     if isinstance(config, EnsembleConfig):

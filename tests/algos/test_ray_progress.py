@@ -1,0 +1,25 @@
+"""Ray runs report progress per run: a line on the driver as each run finishes."""
+
+from __future__ import annotations
+
+import os
+
+import pytest
+from test_benchmark_harness import HERE, _specs
+
+from drlhf_algos.benchmark.backends import _finished_line, describe_run, run_ray
+
+
+def test_finished_line_names_the_run_and_its_time():
+    result = {"spec": {"method": "D-RLHF", "seed": 1, "dataset_id": "risky/x-v0", "preset": "quick"}, "wall_time_s": 2}
+    assert _finished_line(3, 28, result) == "finished 3/28: D-RLHF seed 1 on risky/x-v0 (quick) in 2.0 s"
+    assert describe_run(result["spec"]) == "D-RLHF seed 1 on risky/x-v0 (quick)"
+
+
+def test_ray_prints_a_line_per_finished_run(tmp_path, monkeypatch, capsys):
+    pytest.importorskip("ray")
+    monkeypatch.setenv("PYTHONPATH", os.pathsep.join([str(HERE), os.environ.get("PYTHONPATH", "")]))
+    results = list(run_ray(_specs(), str(tmp_path), n_workers=2, progress=True))
+    err = capsys.readouterr().err
+    assert len(results) == 2 and "finished 1/2: " in err and "finished 2/2: " in err
+    assert all(describe_run(r["spec"]) in err for r in results)
