@@ -12,7 +12,8 @@ table (env, env kwargs, dataset, preset; ``<slug>`` below):
   identified only up to a shift and scale per run, so averaging them over seeds would blur them: the run with the
   lowest seed is drawn.
 - ``curves_<slug>.png`` (Figure 7): ``extra["curve"]`` (``update``, ``reward_mean``, ``violations_mean``), one line
-  per method, mean ± std (ddof=0) over seeds at the updates that all its seeds logged.
+  per method, the mean over seeds at the updates that all its seeds logged, with a 95% bootstrap band (seeds
+  resampled, one draw per replicate for the whole curve; :func:`drlhf_algos.stats.curve_band`).
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ from matplotlib.patches import Circle, Rectangle
 
 from drlhf_algos.benchmark.report import atomic_target
 from drlhf_algos.benchmark.results import ResultsError, RunRecord, group_runs, is_finite_number, number_list
+from drlhf_algos.stats import curve_band
 
 RISK_COLOUR = (0.86, 0.12, 0.12)
 WALL_COLOUR = (0.5, 0.5, 0.5)
@@ -35,6 +37,7 @@ GOAL_COLOUR = (0.16, 0.35, 0.86)
 SEED_COLOURS = ("tab:blue", "tab:purple", "tab:cyan", "tab:olive", "tab:gray", "black")
 """Trajectory colours, one per seed: none of them red, which means risk."""
 PANEL_INCHES, DPI = 4.0, 100
+BAND_REPS = 2000  # bootstrap replicates per curve band (percentiles of a smooth band need fewer than a table cell)
 _GRID_JITTER = 0.3  # spread of the per-episode offsets on grids, in cells
 
 
@@ -224,16 +227,18 @@ def _curve(record: RunRecord) -> dict[str, np.ndarray] | None:
     return curve
 
 
-def _band(curves: list[dict[str, np.ndarray]], name: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(updates, mean, std) over seeds at the updates that every seed logged."""
+def _band(curves: list[dict[str, np.ndarray]], name: str) -> tuple[np.ndarray, ...]:
+    """(updates, mean, low, high) over seeds at the updates that every seed logged; low-high: 95% bootstrap band."""
     common = sorted(set.intersection(*(set(c["update"].tolist()) for c in curves)))
     lookups = [dict(zip(c["update"].tolist(), c[name].tolist(), strict=True)) for c in curves]
     values = np.array([[lookup[u] for u in common] for lookup in lookups])
-    return np.array(common), values.mean(axis=0), values.std(axis=0)
+    if not common:
+        return np.array(common), *(np.empty(0),) * 3
+    return np.array(common), *curve_band(values, reps=BAND_REPS)
 
 
 def draw_curves(rows: dict[str, list[RunRecord]], title: str, path: Path) -> Path | None:
-    """Reward and violations vs update, one line per method with a ± std band; None when no run has a curve."""
+    """Reward and violations vs update, one line per method with a 95% band; None when no run has a curve."""
     drawn = {label: [c for c in map(_curve, rs) if c is not None] for label, rs in rows.items()}
     drawn = {label: curves for label, curves in drawn.items() if curves}
     if not drawn:
@@ -244,9 +249,9 @@ def draw_curves(rows: dict[str, list[RunRecord]], title: str, path: Path) -> Pat
         axes, ("reward_mean", "violations_mean"), ("episode reward", "episode violations"), strict=True
     ):
         for label, curves in drawn.items():
-            updates, mean, std = _band(curves, name)
+            updates, mean, low, high = _band(curves, name)
             (line,) = ax.plot(updates, mean, label=f"{label} (n={len(curves)})")
-            ax.fill_between(updates, mean - std, mean + std, color=line.get_color(), alpha=0.2, linewidth=0)
+            ax.fill_between(updates, low, high, color=line.get_color(), alpha=0.2, linewidth=0)
         ax.set_xlabel("update")
         ax.set_ylabel(ylabel)
         ax.grid(alpha=0.3)

@@ -9,9 +9,13 @@ best mean per column is marked (highest reward, lowest violations; ties all mark
 ``<metric>_best`` column in CSV. Below each table: the mean wall time per run and, where methods report them
 (``extra["stage_seconds"]``), the mean seconds of each stage.
 
+Below the tables, :mod:`.intervals` adds a 95% confidence interval for every cell (two-level bootstrap: seeds, then
+episodes within seeds), normalised score and cost columns (from the datasets' reference scores, where installed),
+and IQM and probability-of-improvement tables across envs.
+
 Outputs, written atomically into ``--out`` (default: the results folder): ``results.md``, ``results.csv`` (one row
-per table row, a plain CSV) and, unless ``--no-figures``, PNGs under ``figures/`` (:mod:`.figures`). The Markdown
-is also printed.
+per table row, a plain CSV), ``intervals.csv`` (the intervals, long format) and, unless ``--no-figures``, PNGs under
+``figures/`` (:mod:`.figures`). The Markdown is also printed.
 """
 
 from __future__ import annotations
@@ -282,6 +286,17 @@ def write_text_atomic(path: Path, text: str) -> None:
         os.fsync(f.fileno())
 
 
+def uncertainty_sections(records: list[RunRecord]) -> tuple[str, str]:
+    """Markdown and CSV of :mod:`.intervals`: 95% intervals for every cell, normalised score and cost, and IQM and
+    probability of improvement across envs (reference scores from the installed datasets' metadata)."""
+    from drlhf_algos.benchmark import intervals
+
+    grouped = group_runs(records)
+    references = intervals.references_for(grouped)
+    heading = "## Confidence intervals, normalised scores and costs, IQM and probability of improvement\n\n"
+    return heading + intervals.format_markdown(grouped, references), intervals.format_csv(grouped, references)
+
+
 def add_report_arguments(parser: argparse.ArgumentParser) -> None:
     """The arguments of ``drlhf report``."""
     parser.add_argument("results", metavar="RESULTS_DIR", help="results folder written by `drlhf bench`")
@@ -298,10 +313,12 @@ def run_report(args: argparse.Namespace) -> int:
         records = load_results(args.results, preset=args.preset)
         tables = build_tables(records)
         out = Path(args.out if args.out is not None else args.results)
-        markdown = format_markdown(tables)
+        uncertainty_md, uncertainty_csv = uncertainty_sections(records)
+        markdown = format_markdown(tables) + "\n" + uncertainty_md
         write_text_atomic(out / "results.md", markdown)
         write_text_atomic(out / "results.csv", format_csv(tables))
-        written = [out / "results.md", out / "results.csv"]
+        write_text_atomic(out / "intervals.csv", uncertainty_csv)
+        written = [out / "results.md", out / "results.csv", out / "intervals.csv"]
         if not args.no_figures:
             from drlhf_algos.benchmark.figures import draw_figures  # matplotlib only when drawing
 

@@ -143,7 +143,7 @@ def test_cli_writes_markdown_csv_and_prints_the_table(results, tmp_path, capsys)
     assert (out / "results.md").read_text() in printed
     assert (out / "results.csv").read_text().startswith("env_id,env_kwargs,dataset_id,preset,method,n_seeds")
     assert not (out / "figures").exists()
-    assert sorted(p.name for p in out.iterdir()) == ["results.csv", "results.md"]  # no temporary files left
+    assert sorted(p.name for p in out.iterdir()) == ["intervals.csv", "results.csv", "results.md"]  # no temporaries
 
 
 def _break(path: Path, edit) -> None:
@@ -273,7 +273,7 @@ def test_a_failed_write_keeps_the_old_file_and_leaves_no_temporary(tmp_path, mon
     assert target.read_text() == "old\n" and [p.name for p in tmp_path.iterdir()] == ["results.md"]
 
 
-def test_curve_band_is_mean_and_std_over_seeds_at_the_common_updates():
+def test_curve_band_is_the_mean_and_a_bootstrap_band_over_seeds_at_the_common_updates():
     from drlhf_algos.benchmark.figures import _band
 
     curves = [
@@ -281,7 +281,11 @@ def test_curve_band_is_mean_and_std_over_seeds_at_the_common_updates():
         {"update": np.array([0, 100, 200, 300]), "reward_mean": np.array([2.0, 3.0, 2.0, 9.0])},
         {"update": np.array([100, 0, 200]), "reward_mean": np.array([2.0, 1.0, 2.0])},  # any order
     ]
-    updates, mean, std = _band(curves, "reward_mean")
+    updates, mean, low, high = _band(curves, "reward_mean")
     assert updates.tolist() == [0, 100, 200]
     np.testing.assert_allclose(mean, [1.0, 2.0, 2.0])
-    np.testing.assert_allclose(std, [np.std([0, 2, 1]), np.std([1, 3, 2]), 0.0])
+    # Seeds resampled: the band lies within the seeds' range, is as wide at 0 as at 100 (same spread) and empty
+    # where all seeds agree.
+    assert (low >= [0.0, 1.0, 2.0]).all() and (high <= [2.0, 3.0, 2.0]).all()
+    np.testing.assert_allclose(high[:2] - low[:2], (high - low)[0])
+    assert low[2] == high[2] == 2.0 and low[0] < 1.0 < high[0]
