@@ -1,4 +1,5 @@
-"""``risky-envs datasets info``: what a preference dataset holds, per behaviour policy and per annotator."""
+"""``risky-envs datasets info``: what a preference dataset holds, per behaviour policy and per annotator, and its
+reference scores and cost threshold."""
 
 from __future__ import annotations
 
@@ -36,6 +37,16 @@ def summarize(dataset_id: str) -> dict:
             "second_preferred": float(np.mean(label < 0.5)) if len(label) else 0.0,
             "mean": float(np.mean(label)) if len(label) else float("nan"),
         },
+        "references": {
+            key: metadata.get(key)
+            for key in (
+                "ref_min_score",
+                "ref_max_score",
+                "ref_min_score_policy",
+                "ref_max_score_policy",
+                "cost_threshold",
+            )
+        },
         "annotators": [
             {"id": i, "name": a["name"], "queries": int(np.sum(data.table.annotator == i))}
             for i, a in enumerate(data.annotators)
@@ -53,6 +64,15 @@ def summarize(dataset_id: str) -> dict:
     }
 
 
+def _references_line(ref: dict) -> str:
+    if ref.get("ref_min_score") is None:
+        return "normalised scores: no reference scores in the metadata (built before they were recorded)"
+    return (
+        f"normalised scores: 0 = {ref['ref_min_score']:.4g} ({ref['ref_min_score_policy']}), "
+        f"1 = {ref['ref_max_score']:.4g} ({ref['ref_max_score_policy']}); cost threshold {ref['cost_threshold']:g}"
+    )
+
+
 def format_summary(s: dict) -> str:
     lab = s["labels"]
     lines = [
@@ -61,6 +81,7 @@ def format_summary(s: dict) -> str:
         f"labels: first preferred {lab['first_preferred']:.3f}  tie {lab['tie']:.3f}  "
         f"second preferred {lab['second_preferred']:.3f}  mean {lab['mean']:.3f}",
         "annotators: " + ", ".join(f"{a['id']} {a['name']} ({a['queries']})" for a in s["annotators"]),
+        _references_line(s["references"]),
         f"{'policy':<14}{'episodes':>9}{'steps':>9}{'return':>10}{'violations':>12}{'max viol.':>11}",
     ]
     for name, p in s["policies"].items():

@@ -26,6 +26,7 @@ def test_build_list_info_export_checksum(capsys, minari_root, tmp_path):
     assert f"{TINY}" in out and "installed" in out
     code, out, _ = run(capsys, "info", TINY)
     assert code == 0 and "episodes 12" in out and "queries 40" in out and "risk_averse" in out
+    assert "normalised scores: 0 = " in out and "(uniform random, 20 episodes)" in out and "cost threshold 2" in out
     code, out, _ = run(capsys, "info", TINY, "--json")
     summary = json.loads(out)
     assert summary["policies"]["risk_averse"]["mean_violations"] == 0.0
