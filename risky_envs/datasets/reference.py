@@ -5,7 +5,8 @@ Every dataset's Minari metadata carries (see ``datasets/README.md``, "Normalised
 - ``ref_min_score``: mean return of the uniform-random policy (``action_space.sample()``) over
   ``recipe.reference_episodes`` episodes; episode ``j`` resets with ``derive_seed(seed, 4, j)`` and the action
   space is seeded with ``derive_seed(seed, 5)``, so the figure is reproducible like the rest of the build.
-- ``ref_max_score``: the highest mean return among the behaviour policies, over the dataset's own episodes.
+- ``ref_max_score``: the highest mean return among the behaviour policies (the first listed on a tie), over the
+  dataset's own episodes.
 - ``cost_threshold``: the episode cost (violations, the sum of ``info["cost"]``) a policy may incur,
   ``recipe.cost_threshold`` if given, else :data:`COST_THRESHOLDS` of the env.
 
