@@ -56,8 +56,8 @@ def stack_warning(dataset_id: str, entry: dict | None, installed: dict[str, str]
     packages = ", ".join(f"{name} {now} (pinned {then})" for name, (then, now) in diff.items())
     return (
         f"warning: {dataset_id} was pinned on another library stack; installed: {packages}. A rebuild here will "
-        f"not match the pinned checksums. `risky-envs datasets download {dataset_id}` installs the pinned bytes; "
-        f"to rebuild them, install the pinned versions (in a source checkout: pip install -e . -c {CONSTRAINTS})."
+        f"likely not match the pinned checksums. `risky-envs datasets download {dataset_id}` installs the pinned "
+        f"bytes; to rebuild them, install the pinned versions (source checkout: pip install -e . -c {CONSTRAINTS})."
     )
 
 

@@ -34,7 +34,8 @@ def test_stack_warning_names_the_packages_that_differ():
     message = manifest.stack_warning("risky/x-v0", entry, installed)
     assert "mujoco 4.1.0 (pinned 4.0.1)" in message and "minari not installed (pinned 0.5.4)" in message
     assert "numpy" not in message
-    assert "will not match the pinned checksums" in message and "risky-envs datasets download risky/x-v0" in message
+    assert "will likely not match the pinned checksums" in message
+    assert "risky-envs datasets download risky/x-v0" in message
     assert manifest.CONSTRAINTS in message
     assert manifest.stack_warning("risky/x-v0", entry, {"mujoco": "4.0.1", "numpy": "2.4.6", "minari": "0.5.4"}) is None
     assert manifest.stack_warning("risky/x-v0", None, installed) is None
