@@ -42,6 +42,20 @@ TILE_HALF_HEIGHT, GROUND_Z = 0.002, -0.1
 TOP_DOWN_CAMERA = {"distance": 11.5, "elevation": -90.0, "azimuth": 90.0, "lookat": np.zeros(3)}
 
 
+class _NotGoalConditioned:
+    """Hides an inherited goal-env method: reading it raises AttributeError, so ``hasattr`` is False.
+
+    SB3's ``check_env`` (and other tools) treat an env with ``compute_reward`` as goal-conditioned and then require
+    a Dict observation with ``achieved_goal``/``desired_goal``; this env's observation is flat and its goal fixed.
+    """
+
+    def __set_name__(self, owner, name):
+        self.name = name
+
+    def __get__(self, obj, owner=None):
+        raise AttributeError(f"RiskyPointMaze is not goal-conditioned: it has no {self.name}() (the goal is fixed)")
+
+
 def to_maze_map(layout: Layout) -> list[list[int | str]]:
     """The layout in gymnasium-robotics' encoding: 1 wall, 0 free (risky cells too), ``"r"`` start, ``"g"`` goal."""
     code = {WALL: 1, START: MAZE_RESET, GOAL: MAZE_GOAL}
@@ -98,7 +112,9 @@ class RiskyPointMazeEnv(PointMazeEnv, _MazeWithRiskyTiles):
     ``Box(low, high, (4,), float64)``: ``(x, y, vx, vy)``, the ball's position (m) and velocity (m/s), with
     ``high = (n_cols / 2, n_rows / 2, 10, 10) = -low`` (the maze's outer extent; velocity, see :data:`MAX_SPEED`).
     The observation is flat, with no goal entries, so offline learners need no dict handling: the goal is fixed
-    per layout (see Starting State), so it is part of the task, not of the state.
+    per layout (see Starting State), so it is part of the task, not of the state. The env is therefore not
+    goal-conditioned: upstream's ``compute_reward``/``compute_terminated``/``compute_truncated`` are not exposed
+    (SB3's ``check_env`` would take it for a goal env otherwise).
 
     ## Rewards
     ``reward_type="sparse"`` (default, as in the paper's Gridworld, PointMaze upstream and D4RL's maze2d that
@@ -152,6 +168,10 @@ class RiskyPointMazeEnv(PointMazeEnv, _MazeWithRiskyTiles):
     """
 
     metadata = {"render_modes": list(RENDER_MODES), "render_fps": 100}  # dt = 0.01 s (upstream says 50)
+    # Upstream's GoalEnv methods take (achieved_goal, desired_goal); step computes reward and termination itself.
+    compute_reward = _NotGoalConditioned()
+    compute_terminated = _NotGoalConditioned()
+    compute_truncated = _NotGoalConditioned()
 
     def __init__(
         self,

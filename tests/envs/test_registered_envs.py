@@ -41,6 +41,19 @@ def test_check_env_passes_without_warnings(env_id):
 
 
 @pytest.mark.parametrize("env_id", ENV_IDS)
+def test_stable_baselines3_check_env_passes_without_warnings(env_id):
+    """SB3 users run its checker before training; it also decides whether an env is goal-conditioned."""
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env  # the `test` extra has SB3
+
+    env = gym.make(env_id)
+    assert not hasattr(env.unwrapped, "compute_reward")  # none is goal-conditioned: flat observations
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        sb3_check_env(env, warn=True, skip_render_check=True)
+    env.close()
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
 def test_seeded_rollouts_are_bitwise_identical(env_id):
     a, b = gym.make(env_id), gym.make(env_id)
     assert _rollout(a, 7, 200) == _rollout(b, 7, 200)
