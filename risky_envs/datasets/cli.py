@@ -61,9 +61,9 @@ def _info(args) -> int:
 
 
 def _export(args) -> int:
-    from risky_envs.datasets.export import export_uni_rlhf
+    from risky_envs.datasets.export import export
 
-    result = export_uni_rlhf(args.dataset_id, args.out)
+    result = export(args.dataset_id, args.out, args.format)
     print(f"wrote {result['queries']} queries ({result['dropped']} left out) to {result['folder']}")
     for path in result["files"]:
         print(path)
@@ -124,9 +124,14 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     info.add_argument("--json", action="store_true", help="print the summary as JSON")
     info.set_defaults(func=_guarded(_info))
 
-    export = verbs.add_parser("export", help="write the labels in another format")
+    export = verbs.add_parser("export", help="write the labels for Uni-RLHF or Preference Transformer")
     export.add_argument("dataset_id")
-    export.add_argument("--format", choices=["uni-rlhf"], required=True)
+    export.add_argument(
+        "--format",
+        choices=["uni-rlhf", "preference-transformer"],
+        required=True,
+        help="uni-rlhf: Uni-RLHF / Clean-Offline-RLHF file names; preference-transformer: its folder and names",
+    )
     export.add_argument("--out", default=".", help="output folder (default: .)")
     export.set_defaults(func=_guarded(_export))
 
