@@ -17,7 +17,6 @@ _API = {
     "load_preference_dataset": "risky_envs.datasets.reader",
     "PreferenceDataset": "risky_envs.datasets.reader",
     "PreferenceTable": "risky_envs.datasets.table",
-    "export": "risky_envs.datasets.export",
     "export_uni_rlhf": "risky_envs.datasets.export",
     "export_preference_transformer": "risky_envs.datasets.export",
     "numpy1_pickle": "risky_envs.datasets.export",
