@@ -152,7 +152,7 @@ def test_uni_rlhf_loader_maps_flat_indices_and_labels(tmp_path):
             expected_sha256={"labels": "0" * 64},
         )
     bad = _uni_rlhf_files(tmp_path, [0, 3, 2], [5, 1, 8], [0, 1, -1])  # flat 3 + 3 crosses the episode end
-    with pytest.raises(PreferenceDataError, match="pair_starts"):
+    with pytest.raises(PreferenceDataError, match="indices_1: query 1's segment"):
         from_uni_rlhf(*bad, observations=obs, actions=np.zeros((n, 1)), terminals=terminals, segment_length=3)
     bad = _uni_rlhf_files(tmp_path, [0, 6, 2], [5, 1, 8], [0, 2, -1])
     with pytest.raises(PreferenceDataError, match="labels"):

@@ -175,3 +175,29 @@ def test_numpy_1_23_reads_both_exports_with_the_clients_loaders(built, tmp_path)
         np.testing.assert_array_equal(got[f"{prefix}observations"], ours.observations_1)
         np.testing.assert_array_equal(got[f"{prefix}actions_2"], ours.actions_2)
         np.testing.assert_array_equal(got[f"{prefix}labels"], targets)
+
+
+def test_our_uni_rlhf_loader_reads_the_export_back(built, tmp_path):
+    from drlhf_algos.preferences import from_uni_rlhf
+
+    result = export(TINY, tmp_path, "uni-rlhf")
+    labels, idx_1, idx_2 = sorted(p for p in result["files"] if p.endswith(".pkl"))
+    flat = np.load(tmp_path / f"{NAME}_transitions.npz")
+    back = from_uni_rlhf(
+        idx_1,
+        idx_2,
+        labels,
+        observations=flat["observations"],
+        actions=flat["actions"],
+        next_observations=flat["next_observations"],
+        terminals=flat["terminals"],
+        timeouts=flat["timeouts"],
+        segment_length=L,
+    )
+    data = load_preference_dataset(TINY)
+    t = data.table
+    np.testing.assert_array_equal(back.episode_lengths, data.episode_lengths)
+    np.testing.assert_array_equal(back.pair_episodes, np.stack([t.episode_1, t.episode_2], axis=1))
+    np.testing.assert_array_equal(back.pair_starts, np.stack([t.start_1, t.start_2], axis=1))
+    np.testing.assert_array_equal(back.labels, np.where(t.label > 0.5, 1.0, np.where(t.label < 0.5, 0.0, 0.5)))
+    np.testing.assert_array_equal(back.next_observations(), flat["next_observations"])
