@@ -26,6 +26,7 @@ __all__ = ["PREFERENCE_COLUMNS", "PREFERENCE_SCHEMA_VERSION", "from_minari", "re
 
 PREFERENCE_SCHEMA_VERSION = 1
 PREFERENCE_COLUMNS = ("episode_1", "start_1", "episode_2", "start_2", "length", "label", "annotator")
+PREFERENCE_FILE = "preferences.csv"
 
 
 def _flatten_observations(space, obs) -> np.ndarray:
@@ -72,10 +73,26 @@ def read_preference_table(text: str, source: str) -> dict[str, np.ndarray]:
     return out
 
 
+def missing_table_reason(metadata: dict, dataset_id: str) -> str:
+    """Why a dataset has no preference table, and how it was probably lost."""
+    combined = metadata.get("combined_datasets")
+    if combined:
+        return (
+            f"dataset {dataset_id} carries no preference table (data/{PREFERENCE_FILE}): it was made by "
+            f"minari.combine_datasets from {list(combined)}, which copies the episodes but not the table; "
+            "combine them with risky_envs.datasets.combine_datasets, which merges the tables too"
+        )
+    return (
+        f"dataset {dataset_id} carries no preference table: its metadata has no preference_schema_version "
+        f"(a dataset built or downloaded by risky-envs has it, with data/{PREFERENCE_FILE}; Minari's own tools "
+        "that write a new dataset, such as combine_datasets, do not carry the table over)"
+    )
+
+
 def _preference_metadata(metadata: dict, dataset_id: str) -> tuple[str, str, tuple]:
     version = metadata.get("preference_schema_version")
     if version is None:
-        raise PreferenceDataError(f"preference_schema_version: dataset {dataset_id} carries no preference table")
+        raise PreferenceDataError(f"preference_schema_version: {missing_table_reason(metadata, dataset_id)}")
     if int(version) != PREFERENCE_SCHEMA_VERSION:
         raise PreferenceDataError(f"preference_schema_version: {version} is not supported (only 1)")
     for key in ("preference_file", "preference_sha256", "preference_annotators"):

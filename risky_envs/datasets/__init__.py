@@ -17,6 +17,7 @@ _API = {
     "load_preference_dataset": "risky_envs.datasets.reader",
     "PreferenceDataset": "risky_envs.datasets.reader",
     "PreferenceTable": "risky_envs.datasets.table",
+    "combine_datasets": "risky_envs.datasets.combine",
     "export_uni_rlhf": "risky_envs.datasets.export",
     "export_preference_transformer": "risky_envs.datasets.export",
     "numpy1_pickle": "risky_envs.datasets.export",

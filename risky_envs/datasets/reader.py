@@ -91,6 +91,12 @@ def load_preference_dataset(dataset_id: str) -> PreferenceDataset:
     dataset = minari.load_dataset(dataset_id)
     metadata = dataset.storage.metadata
     version = metadata.get("preference_schema_version")
+    if version is None and metadata.get("combined_datasets"):
+        raise ValueError(
+            f"{dataset_id}: no preference table: it was made by minari.combine_datasets from "
+            f"{list(metadata['combined_datasets'])}, which does not copy data/{table.FILE_NAME}; use "
+            "risky_envs.datasets.combine_datasets, which merges the tables too"
+        )
     if version != table.SCHEMA_VERSION:
         raise ValueError(f"{dataset_id}: preference_schema_version is {version!r}, this reader knows 1")
     path = dataset.storage.data_path / metadata["preference_file"]
