@@ -36,12 +36,15 @@ def library_versions() -> dict[str, str]:
 
 
 def version_mismatches(pinned: dict[str, str], installed: dict[str, str] | None = None) -> dict[str, tuple[str, str]]:
-    """``{package: (pinned version, installed version)}`` for every recorded package whose versions differ."""
+    """``{package: (pinned version, installed version)}`` for every recorded package installed at another version.
+
+    A package that is not installed is left out: a build that needs it fails (MuJoCo for the MuJoCo envs), and one
+    that does not (a Gridworld build with the ``data`` extra alone) is unaffected by it."""
     installed = library_versions() if installed is None else installed
     return {
-        name: (pinned[name], installed.get(name, "not installed"))
+        name: (pinned[name], installed[name])
         for name in sorted(pinned)
-        if pinned[name] != installed.get(name, "not installed")
+        if installed.get(name, "not installed") not in ("not installed", pinned[name])
     }
 
 

@@ -32,8 +32,8 @@ def test_stack_warning_names_the_packages_that_differ():
     entry = {"versions": {"mujoco": "4.0.1", "numpy": "2.4.6", "minari": "0.5.4"}}
     installed = {"mujoco": "4.1.0", "numpy": "2.4.6"}
     message = manifest.stack_warning("risky/x-v0", entry, installed)
-    assert "mujoco 4.1.0 (pinned 4.0.1)" in message and "minari not installed (pinned 0.5.4)" in message
-    assert "numpy" not in message
+    assert "mujoco 4.1.0 (pinned 4.0.1)" in message
+    assert "numpy" not in message and "minari" not in message  # same version; not installed (nothing to compare)
     assert "will likely not match the pinned checksums" in message
     assert "risky-envs datasets download risky/x-v0" in message
     assert manifest.CONSTRAINTS in message
