@@ -256,7 +256,7 @@ def draw_curves(rows: dict[str, list[RunRecord]], title: str, path: Path) -> Pat
         ax.set_ylabel(ylabel)
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize="small")
-    fig.suptitle(_wrap(f"Evaluation during training: {title}", fig))
+    fig.suptitle(_wrap(f"Evaluation during training (mean over seeds, 95% bootstrap band): {title}", fig))
     return _save(fig, path)
 
 
