@@ -3,11 +3,24 @@
 from __future__ import annotations
 
 import os
+from pathlib import Path
 
 import pytest
-from test_benchmark_harness import HERE, _specs
 
+from drlhf_algos.benchmark import RunSpec
 from drlhf_algos.benchmark.backends import _finished_line, describe_run, run_ray
+from drlhf_algos.benchmark.execute import RunOutcome
+
+HERE = Path(__file__).resolve().parent
+
+
+class ConstantMethod:
+    def run(self, spec, context):
+        return RunOutcome([float(spec.seed)] * 3, [0.0] * 3)
+
+
+def make_method():
+    return ConstantMethod()
 
 
 def test_finished_line_names_the_run_and_its_time():
@@ -19,7 +32,8 @@ def test_finished_line_names_the_run_and_its_time():
 def test_ray_prints_a_line_per_finished_run(tmp_path, monkeypatch, capsys):
     pytest.importorskip("ray")
     monkeypatch.setenv("PYTHONPATH", os.pathsep.join([str(HERE), os.environ.get("PYTHONPATH", "")]))
-    results = list(run_ray(_specs(), str(tmp_path), n_workers=2, progress=True))
+    specs = [RunSpec("toy-v0", "toy/data-v0", f"{__name__}:make_method", s, preset="micro") for s in (0, 1)]
+    results = list(run_ray(specs, str(tmp_path), n_workers=2, progress=True))
     err = capsys.readouterr().err
     assert len(results) == 2 and "finished 1/2: " in err and "finished 2/2: " in err
     assert all(describe_run(r["spec"]) in err for r in results)
