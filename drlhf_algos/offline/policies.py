@@ -17,10 +17,11 @@ from __future__ import annotations
 
 import os
 from collections.abc import Callable
-from pathlib import Path
 
 import numpy as np
 import torch
+
+from drlhf_algos._atomic import atomic_path
 
 from .networks import network_from_record, network_record
 from .static_cvar import ThresholdScaler, best_initial_threshold, discrete_static_cvar_actions
@@ -55,7 +56,7 @@ class _Policy:
         """Called at each episode start by collectors; stateless policies ignore it."""
 
     def save(self, path: str | os.PathLike) -> None:
-        """Write atomically (temp file + os.replace)."""
+        """Write atomically (a crash leaves the old file or the new one)."""
         record = {
             "format": FORMAT,
             "class": type(self).__name__,
@@ -64,10 +65,8 @@ class _Policy:
                 name: network_record(getattr(self, name)) for name in self._networks if getattr(self, name) is not None
             },
         }
-        path = Path(path)
-        tmp = path.with_name(path.name + ".tmp")
-        torch.save(record, tmp)
-        os.replace(tmp, path)
+        with atomic_path(path) as tmp:
+            torch.save(record, tmp)
 
 
 class ActorPolicy(_Policy):
@@ -144,6 +143,9 @@ class StaticCVaRPolicy(_Policy):
         self.reset()
 
     def reset(self) -> None:
+        """Forget the thresholds (and the episode context of ``reward_fn``, if it has a ``reset``)."""
+        if hasattr(self.reward_fn, "reset"):
+            self.reward_fn.reset()
         self.threshold: np.ndarray | None = None  # (n_envs,) current q
         self._awaiting = None  # (n_envs,) bool: acted, reward not yet seen
         self._last: tuple[np.ndarray, np.ndarray] | None = None

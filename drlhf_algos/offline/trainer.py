@@ -17,6 +17,8 @@ from typing import Protocol
 import numpy as np
 import torch
 
+from drlhf_algos._atomic import atomic_path
+
 from .config import TrainConfig
 from .data import OfflineDataset, TransitionBatch
 from .reward_source import RewardSource
@@ -34,15 +36,6 @@ class Learner(Protocol):
 
 class NonFiniteLossError(RuntimeError):
     """A loss or metric became NaN or infinite; the last good checkpoint is left in place."""
-
-
-def _write_atomically(obj: dict, path: Path) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as f:
-        torch.save(obj, f)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
 
 
 def _rng_state_plain(rng: np.random.Generator) -> dict:
@@ -65,7 +58,8 @@ def save_checkpoint(path: Path, step: int, learner: Learner, rng: np.random.Gene
     state["numpy_rng"] = _rng_state_plain(rng)
     if torch.cuda.is_available():
         state["cuda_rng"] = torch.cuda.get_rng_state_all()
-    _write_atomically(state, path)
+    with atomic_path(path) as tmp:
+        torch.save(state, tmp)
 
 
 def load_checkpoint(path: Path, learner: Learner, rng: np.random.Generator) -> int:

@@ -29,10 +29,10 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import tempfile
 
 import numpy as np
 
+from drlhf_algos._atomic import atomic_path
 from drlhf_algos.preferences.data import PreferenceData, PreferenceDataError, PrivilegedSignals
 
 __all__ = ["from_npz", "save_npz"]
@@ -63,7 +63,7 @@ def _content_hash(arrays: dict[str, np.ndarray]) -> str:
 
 
 def save_npz(data: PreferenceData, path: str | os.PathLike) -> None:
-    """Write ``data`` to ``path`` atomically (temporary file in the same folder, then ``os.replace``)."""
+    """Write ``data`` to ``path`` atomically (a crash leaves the old file or the new one)."""
     arrays = {
         "observations": data.observations,
         "actions": data.actions,
@@ -85,15 +85,8 @@ def save_npz(data: PreferenceData, path: str | os.PathLike) -> None:
     if data.privileged is not None and data.privileged.costs is not None:
         arrays["privileged_costs"] = data.privileged.costs
     arrays["content_sha256"] = np.asarray(_content_hash(arrays))
-    path = os.fspath(path)
-    fd, tmp = tempfile.mkstemp(dir=os.path.dirname(os.path.abspath(path)), suffix=".npz.tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            np.savez(f, **arrays)
-        os.replace(tmp, path)
-    except BaseException:
-        os.unlink(tmp)
-        raise
+    with atomic_path(path) as tmp, open(tmp, "xb") as f:
+        np.savez(f, **arrays)
 
 
 def from_npz(path: str | os.PathLike) -> PreferenceData:

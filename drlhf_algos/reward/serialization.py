@@ -1,17 +1,17 @@
 """Save and load reward models as ``torch.save({state_dict, config, ...})``, read back with ``weights_only=True``.
 
 Configs are stored as plain nested dicts tagged with their class name, so loading never unpickles arbitrary
-objects. Writes are atomic (temporary file in the same folder, then ``os.replace``).
+objects. Writes are atomic (:func:`drlhf_algos._atomic.atomic_path`).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import os
-import tempfile
 
 import torch
 
+from drlhf_algos._atomic import atomic_path
 from drlhf_algos.reward.beta_prior import BetaPriorConfig, BetaPriorModel
 from drlhf_algos.reward.bradley_terry import BradleyTerryConfig
 from drlhf_algos.reward.distributional import DistributionalConfig
@@ -54,15 +54,8 @@ def save_model(model, path: str | os.PathLike) -> None:
         "context_length": model.context_length,
         "state_dict": model.state_dict(),
     }
-    path = os.fspath(path)
-    fd, tmp = tempfile.mkstemp(dir=os.path.dirname(os.path.abspath(path)), suffix=".pt.tmp")
-    os.close(fd)
-    try:
+    with atomic_path(path) as tmp:
         torch.save(payload, tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        os.unlink(tmp)
-        raise
 
 
 def load_model(path: str | os.PathLike):

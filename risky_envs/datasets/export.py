@@ -27,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
+from risky_envs._atomic import atomic_path
 from risky_envs.datasets.flatten import flatten_steps
 from risky_envs.datasets.reader import PreferenceDataset, load_preference_dataset
 
@@ -76,14 +77,12 @@ def export_uni_rlhf(dataset_id: str, out_dir: str | os.PathLike) -> dict:
     for file_name, array in arrays.items():
         _atomic_write(folder / file_name, pickle.dumps(array, protocol=4))
     npz = Path(out_dir) / f"{name}_transitions.npz"
-    tmp = npz.with_name(f".{npz.stem}.{os.getpid()}.tmp.npz")
-    np.savez(tmp, **transitions(data))
-    os.replace(tmp, npz)
+    with atomic_path(npz) as tmp, open(tmp, "xb") as f:
+        np.savez(f, **transitions(data))
     files = [str(folder / n) for n in arrays] + [str(npz)]
     return {"folder": str(folder), "queries": int(fits.sum()), "dropped": int((~fits).sum()), "files": files}
 
 
 def _atomic_write(path: Path, data: bytes) -> None:
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_bytes(data)
-    os.replace(tmp, path)
+    with atomic_path(path) as tmp:
+        tmp.write_bytes(data)

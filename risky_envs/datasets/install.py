@@ -23,6 +23,7 @@ import threading
 from collections.abc import Iterator
 from pathlib import Path
 
+from risky_envs._atomic import write_text_atomic
 from risky_envs.datasets.recipe import DATASET_ID_PATTERN
 
 _ENV_LOCK = threading.Lock()  # MINARI_DATASETS_PATH is process-global: one redirect at a time
@@ -106,9 +107,7 @@ def _ensure_namespaces(dataset_id: str, root: Path) -> None:
     for depth in range(1, len(parts) + 1):
         meta = root.joinpath(*parts[:depth], "namespace_metadata.json")
         if not meta.exists():
-            tmp = meta.with_name(f".{meta.name}.{os.getpid()}.tmp")
-            tmp.write_text("{}")
-            os.replace(tmp, meta)
+            write_text_atomic(meta, "{}")
 
 
 @contextlib.contextmanager

@@ -12,10 +12,11 @@ from __future__ import annotations
 import hashlib
 import importlib.metadata
 import json
-import os
 from pathlib import Path, PurePosixPath
 
 import numpy as np
+
+from risky_envs._atomic import write_text_atomic
 
 MANIFEST_FORMAT = 1
 LIBRARIES = ("gymnasium", "gymnasium-robotics", "mujoco", "minari", "h5py", "numpy", "risky-rlhf")
@@ -102,11 +103,9 @@ def read_manifest(path: Path) -> dict:
 
 
 def write_entry(path: Path, dataset_id: str, entry: dict) -> None:
-    """Add or replace one entry, atomically (temp file + ``os.replace``); other entries are kept."""
+    """Add or replace one entry, atomically; other entries are kept."""
     path = Path(path)
     data = read_manifest(path)
     data["datasets"][dataset_id] = entry
     data["datasets"] = dict(sorted(data["datasets"].items()))
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(json.dumps(data, indent=2, sort_keys=False) + "\n")
-    os.replace(tmp, path)
+    write_text_atomic(path, json.dumps(data, indent=2, sort_keys=False) + "\n")

@@ -5,11 +5,12 @@ from __future__ import annotations
 import csv
 import hashlib
 import io
-import os
 from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
+
+from risky_envs._atomic import atomic_path
 
 SCHEMA_VERSION = 1
 FILE_NAME = "preferences.csv"
@@ -48,11 +49,10 @@ def to_csv_bytes(table: PreferenceTable) -> bytes:
 
 
 def write_csv(path: Path, table: PreferenceTable) -> str:
-    """Write atomically (temp file + ``os.replace``); return the sha256 of the bytes written."""
+    """Write atomically (:func:`risky_envs._atomic.atomic_path`); return the sha256 of the bytes written."""
     data = to_csv_bytes(table)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_bytes(data)
-    os.replace(tmp, path)
+    with atomic_path(path) as tmp:
+        tmp.write_bytes(data)
     return hashlib.sha256(data).hexdigest()
 
 
