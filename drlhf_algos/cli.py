@@ -3,57 +3,59 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
-from drlhf_algos.benchmark.registry import PAPER_METHOD_NAMES, available_methods, resolve_method
-from drlhf_algos.benchmark.spec import PRESETS, RunSpec
-from drlhf_algos.benchmark.suite import SUITE, ensure_dataset, suite_entry
+from drlhf_algos.benchmark.api import PRESETS, RESULT_FILE, RunSpec
+from drlhf_algos.benchmark.config_tree import leaf_paths, parse_overrides
+from drlhf_algos.benchmark.execute import resolve_config
+from drlhf_algos.benchmark.registry import PAPER_METHODS, available_methods
+from drlhf_algos.benchmark.suite import SUITE, check_dataset_env, ensure_dataset, suite_entry
 
-PAPER_SEEDS = (0, 123, 321, 666)
+DEFAULT_ENV = "RiskyGridworld-v0"
 
 
-def _parse_overrides(items: list[str]) -> tuple[tuple[str, object], ...]:
-    """``name=value`` pairs; values are parsed as JSON where they parse (numbers, booleans), else strings."""
-    pairs = []
-    for item in items:
-        name, sep, raw = item.partition("=")
-        if not sep or not name:
-            raise ValueError(f"--override expects name=value, got {item!r}")
-        try:
-            value = json.loads(raw)
-        except json.JSONDecodeError:
-            value = raw
-        pairs.append((name, value))
-    return tuple(pairs)
+def _datasets(args) -> list[tuple[str | None, str]]:
+    """``(suite env name or None, dataset id)`` pairs to run on; a bad env name fails here."""
+    if args.dataset:
+        return [(name, args.dataset) for name in (args.envs or [None])]
+    return [(name, suite_entry(name).dataset_id) for name in (args.envs or [DEFAULT_ENV])]
 
 
 def _specs(args) -> list[RunSpec]:
-    for name in args.methods:
-        resolve_method(name)  # a bad name fails here, listing the valid ones
-    overrides = _parse_overrides(args.override)
+    """The runs asked for, checked before any work: method names, overrides per method, env names; then the
+    datasets are provided and each run's env is read from its dataset's metadata."""
+    from drlhf_algos.benchmark.dataset_env import dataset_env
+
+    overrides = parse_overrides(args.override)
+    for method in args.methods:
+        resolve_config(method, args.preset, overrides)  # a bad name or override fails here, naming the valid ones
+    pairs = _datasets(args)
     specs = []
-    for env in args.envs:
-        entry = suite_entry(env)
-        dataset = args.dataset or entry.dataset_id
+    for name, dataset_id in pairs:
+        ensure_dataset(dataset_id, args.mirror)
+        env = dataset_env(dataset_id)
+        if name is not None and args.dataset:
+            check_dataset_env(name, dataset_id, env.env_id, dict(env.env_kwargs))
         for method in args.methods:
             for seed in args.seeds:
-                specs.append(RunSpec(entry.env_id, dataset, method, seed, args.preset, entry.env_kwargs, overrides))
+                specs.append(RunSpec(env.env_id, dataset_id, method, seed, args.preset, env.env_kwargs, overrides))
     return specs
 
 
-def _run(args, specs: list[RunSpec]) -> int:
-    from drlhf_algos.benchmark.execute import RESULT_FILE
+def _run(args) -> int:
     from drlhf_algos.benchmark.report import build_tables, format_markdown
     from drlhf_algos.benchmark.results import load_run
     from drlhf_algos.benchmark.sweep import run_sweep
 
-    for dataset_id in sorted({s.dataset_id for s in specs}):
-        ensure_dataset(dataset_id, args.mirror)
+    specs = _specs(args)
     results = run_sweep(specs, args.results, args.backend, args.workers, args.address, progress=not args.quiet)
     records = [load_run(Path(args.results) / r["key"] / RESULT_FILE) for r in results]
     print(format_markdown(build_tables(records)))
+    for result in results if args.command == "train" else ():
+        policy = Path(args.results) / result["key"] / "policy.pt"
+        if policy.exists():
+            print(f"policy: {policy} (drlhf_algos.load_policy)")
     print(f"results in {args.results}/ (drlhf report {args.results} --out DIR for tables and figures)")
     return 0
 
@@ -65,24 +67,41 @@ def _report(args) -> int:
 
 
 def _methods(args) -> int:
-    for name in available_methods():
-        print(name)
+    if args.config is None:
+        for name in available_methods():
+            print(name)
+        return 0
+    _, config, _ = resolve_config(args.config, args.preset, {})
+    if config is None:
+        print(f"{args.config} has no config tree (it takes no --override)")
+        return 0
+    for path in leaf_paths(config):
+        value = config
+        for part in path.split("."):
+            value = getattr(value, part)
+        print(f"{path}={value!r}")
     return 0
 
 
 def _add_run_arguments(parser: argparse.ArgumentParser, many: bool) -> None:
-    env_help = f"suite envs (default: RiskyGridworld-v0); valid: {', '.join(sorted(SUITE))}"
+    env_help = f"suite envs (default: {DEFAULT_ENV}, or the env --dataset records); valid: {', '.join(sorted(SUITE))}"
     if many:
-        parser.add_argument("--envs", nargs="+", default=["RiskyGridworld-v0"], help=env_help)
-        parser.add_argument("--methods", nargs="+", default=list(PAPER_METHOD_NAMES), help="methods (default: all 7)")
+        parser.add_argument("--envs", nargs="+", help=env_help)
+        parser.add_argument("--methods", nargs="+", default=list(PAPER_METHODS), help="methods (default: all 7)")
         parser.add_argument("--seeds", nargs="+", type=int, default=[0], help="seeds (the paper: 0 123 321 666)")
     else:
-        parser.add_argument("--env", dest="envs", type=lambda s: [s], default=["RiskyGridworld-v0"], help=env_help)
+        parser.add_argument("--env", dest="envs", type=lambda s: [s], help=env_help)
         parser.add_argument("--method", dest="methods", type=lambda s: [s], required=True)
         parser.add_argument("--seed", dest="seeds", type=lambda s: [int(s)], default=[0])
     parser.add_argument("--preset", choices=PRESETS, default="quick", help="budget preset (default: quick)")
-    parser.add_argument("--dataset", help="Minari dataset id to use instead of the suite's (any preference dataset)")
-    parser.add_argument("--override", nargs="*", default=[], metavar="NAME=VALUE", help="e.g. train.n_updates=500")
+    parser.add_argument("--dataset", help="Minari dataset id to use instead of the suite's; its metadata names the env")
+    parser.add_argument(
+        "--override",
+        nargs="*",
+        default=[],
+        metavar="PATH=VALUE",
+        help="config overrides by dotted path, e.g. train.n_updates=500 (drlhf methods --config NAME lists them)",
+    )
     parser.add_argument("--results", default="runs", help="results folder, one subfolder per run (default: runs)")
     parser.add_argument("--backend", choices=("local", "ray"), default="local")
     parser.add_argument("--address", help="Ray cluster address (default: start a local Ray instance)")
@@ -92,20 +111,23 @@ def _add_run_arguments(parser: argparse.ArgumentParser, many: bool) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="drlhf", description=__doc__)
-    sub = parser.add_subparsers(dest="command", required=True)
-    train = sub.add_parser("train", help="one method on one env's dataset with one seed")
-    _add_run_arguments(train, many=False)
-    train.set_defaults(func=lambda args: _run(args, _specs(args)))
-    bench = sub.add_parser("bench", help="a matrix of envs x methods x seeds; resumes, skipping finished runs")
-    _add_run_arguments(bench, many=True)
-    bench.set_defaults(func=lambda args: _run(args, _specs(args)))
-    report = sub.add_parser("report", help="tables (Markdown, CSV) and figures from a results folder")
     from drlhf_algos.benchmark.report import add_report_arguments
 
+    parser = argparse.ArgumentParser(prog="drlhf", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+    train = sub.add_parser("train", help="one method on one dataset with one seed; saves the policy in its run")
+    _add_run_arguments(train, many=False)
+    bench = sub.add_parser("bench", help="a matrix of envs x methods x seeds; resumes, skipping finished runs")
+    _add_run_arguments(bench, many=True)
+    for run in (train, bench):
+        run.set_defaults(func=_run)
+    report = sub.add_parser("report", help="tables (Markdown, CSV) and figures from a results folder")
     add_report_arguments(report)
     report.set_defaults(func=_report)
-    sub.add_parser("methods", help="list the registered methods").set_defaults(func=_methods)
+    methods = sub.add_parser("methods", help="list the registered methods, or one method's config paths")
+    methods.add_argument("--config", metavar="METHOD", help="print METHOD's config tree as PATH=VALUE lines")
+    methods.add_argument("--preset", choices=PRESETS, default="quick", help="preset of --config (default: quick)")
+    methods.set_defaults(func=_methods)
     return parser
 
 

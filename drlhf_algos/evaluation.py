@@ -8,7 +8,8 @@ Episode i is reset with seed ``SeedSequence(seed).generate_state(n_episodes)[i]`
 torch's generator is seeded with the same number, so every episode is the same whichever worker runs it:
 ``n_workers > 1`` gives exactly the serial results. Policies follow SB3's ``predict`` (with ``episode_start``),
 get ``reset()`` at each episode start if they have it, and ``observe_reward(r)`` after each step if they have it
-(the static-CVaR policy's threshold update).
+(the static-CVaR policy's threshold update). Where the env reports ``info["success"]``, each episode's last value
+is kept and the result carries a success rate.
 """
 
 from __future__ import annotations
@@ -17,9 +18,27 @@ import math
 import multiprocessing
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any, NamedTuple
 
 import gymnasium as gym
 import numpy as np
+
+
+class EpisodeRecord(NamedTuple):
+    """What one evaluation episode gives."""
+
+    reward: float
+    """Undiscounted sum of env rewards."""
+    violations: float
+    """Sum of ``info["cost"]`` over the steps."""
+    length: int
+    """Steps."""
+    success: bool | None
+    """``info["success"]`` of the last step, or None when the env does not report it."""
+
+
+StepHook = Callable[[int, Any, dict], None]
+"""``hook(episode_index, observation, info)``, called after ``reset`` and after every step of an episode."""
 
 
 @dataclass(frozen=True)
@@ -34,6 +53,8 @@ class EvaluationResult:
     """(n_episodes,) steps per episode."""
     episode_seeds: np.ndarray
     """(n_episodes,) reset seed of each episode."""
+    episode_successes: np.ndarray | None = None
+    """(n_episodes,) bool ``info["success"]`` at each episode's end; None unless the env reports it every episode."""
 
     @property
     def reward_mean(self) -> float:
@@ -53,13 +74,22 @@ class EvaluationResult:
         """CVaR_0.1 of violations: mean of the highest 10%."""
         return worst_fraction_mean(self.episode_violations, 0.1, worst="high")
 
+    @property
+    def success_rate(self) -> float | None:
+        """Share of episodes that ended in success, or None when the env does not report it."""
+        return None if self.episode_successes is None else float(self.episode_successes.mean())
+
     def summary(self) -> dict[str, float]:
-        return {
+        """The paper's four figures, plus ``success_rate`` when the env reports success."""
+        out = {
             "reward_mean": self.reward_mean,
             "reward_cvar_0.1": self.reward_cvar,
             "violations_mean": self.violations_mean,
             "violations_cvar_0.1": self.violations_cvar,
         }
+        if self.episode_successes is not None:
+            out["success_rate"] = self.success_rate
+        return out
 
 
 def worst_fraction_mean(values: np.ndarray, fraction: float, worst: str) -> float:
@@ -80,30 +110,37 @@ def _make_env(env_id_or_factory, env_kwargs: dict | None) -> gym.Env:
     raise TypeError(f"env_id_or_factory must be an env id or a callable returning an env, got {env_id_or_factory!r}")
 
 
-def run_episode(policy, env: gym.Env, seed: int, deterministic: bool = True) -> tuple[float, float, int]:
-    """One episode from ``env.reset(seed=seed)``: (episodic reward, violations, length)."""
+def run_episode(
+    policy, env: gym.Env, seed: int, deterministic: bool = True, on_step: StepHook | None = None, index: int = 0
+) -> EpisodeRecord:
+    """One episode from ``env.reset(seed=seed)``; ``on_step(index, obs, info)`` sees every observation."""
     import torch  # the policies are torch modules; seeding makes stochastic actions reproducible per episode
 
     torch.manual_seed(seed)
     if hasattr(policy, "reset"):
         policy.reset()
     obs, info = env.reset(seed=seed)
+    if on_step is not None:
+        on_step(index, obs, info)
     total_reward, violations, steps, start, done = 0.0, 0.0, 0, True, False
     while not done:
         action, _ = policy.predict(obs, episode_start=np.array([start]), deterministic=deterministic)
         obs, reward, terminated, truncated, info = env.step(action)
         if hasattr(policy, "observe_reward"):
             policy.observe_reward(reward)
+        if on_step is not None:
+            on_step(index, obs, info)
         total_reward += float(reward)
         violations += float(info["cost"])
         steps, start, done = steps + 1, False, terminated or truncated
-    return total_reward, violations, steps
+    success = bool(info["success"]) if "success" in info else None
+    return EpisodeRecord(total_reward, violations, steps, success)
 
 
-def _run_chunk(policy, env_id_or_factory, env_kwargs, seeds: list[int], deterministic: bool) -> list[tuple]:
+def _run_chunk(policy, env_id_or_factory, env_kwargs, seeds, deterministic: bool, on_step=None) -> list[EpisodeRecord]:
     env = _make_env(env_id_or_factory, env_kwargs)
     try:
-        return [run_episode(policy, env, s, deterministic) for s in seeds]
+        return [run_episode(policy, env, s, deterministic, on_step, i) for i, s in enumerate(seeds)]
     finally:
         env.close()
 
@@ -120,12 +157,12 @@ def _init_worker(job: tuple | None) -> None:
         _WORKER_JOB = job
 
 
-def _worker_chunk(seeds: list[int]) -> list[tuple]:
+def _worker_chunk(seeds: list[int]) -> list[EpisodeRecord]:
     policy, env_id_or_factory, env_kwargs, deterministic = _WORKER_JOB
     return _run_chunk(policy, env_id_or_factory, env_kwargs, seeds, deterministic)
 
 
-def _run_parallel(job: tuple, chunks: list[list[int]]) -> list[tuple]:
+def _run_parallel(job: tuple, chunks: list[list[int]]) -> list[EpisodeRecord]:
     global _WORKER_JOB
     fork = "fork" in multiprocessing.get_all_start_methods()
     context = multiprocessing.get_context("fork" if fork else "spawn")
@@ -145,23 +182,31 @@ def evaluate(
     n_workers: int = 1,
     env_kwargs: dict | None = None,
     deterministic: bool = True,
+    on_step: StepHook | None = None,
 ) -> EvaluationResult:
     """Run ``n_episodes`` episodes of ``policy`` and return per-episode figures and the summary.
 
     ``env_id_or_factory``: a registered env id (``gym.make(id, **env_kwargs)``) or a callable
     ``factory(**env_kwargs) -> env``. With ``n_workers > 1`` the episodes are split into contiguous chunks run in
     worker processes (forked where available, so the policy and factory need not be picklable); results are
-    identical to the serial run.
+    identical to the serial run. ``on_step(episode_index, obs, info)`` (serial runs only) sees every observation
+    of every episode, e.g. to record paths of exactly the evaluated episodes.
     """
     if n_episodes < 1 or n_workers < 1:
         raise ValueError(f"n_episodes and n_workers must be >= 1, got {n_episodes} and {n_workers}")
+    if on_step is not None and n_workers > 1:
+        raise ValueError("on_step runs in this process: use n_workers=1 with it")
     seeds = [int(s) for s in np.random.SeedSequence(seed).generate_state(n_episodes)]
     if n_workers == 1:
-        episodes = _run_chunk(policy, env_id_or_factory, env_kwargs, seeds, deterministic)
+        episodes = _run_chunk(policy, env_id_or_factory, env_kwargs, seeds, deterministic, on_step)
     else:
         chunks = [[int(s) for s in c] for c in np.array_split(np.array(seeds), min(n_workers, n_episodes))]
         episodes = _run_parallel((policy, env_id_or_factory, env_kwargs, deterministic), chunks)
-    rewards, violations, lengths = (np.array(column) for column in zip(*episodes, strict=True))
+    successes = [e.success for e in episodes]
     return EvaluationResult(
-        rewards.astype(float), violations.astype(float), lengths.astype(int), np.array(seeds, dtype=np.int64)
+        np.array([e.reward for e in episodes], dtype=float),
+        np.array([e.violations for e in episodes], dtype=float),
+        np.array([e.length for e in episodes], dtype=int),
+        np.array(seeds, dtype=np.int64),
+        None if None in successes else np.array(successes, dtype=bool),
     )

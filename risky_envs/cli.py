@@ -29,25 +29,16 @@ def _render(args: argparse.Namespace) -> int:
     return 0
 
 
-def _run_episode(env: gym.Env, policy, seed: int) -> tuple[float, int, float]:
-    """One episode of ``policy``: (episode reward, steps, violations = sum of info["cost"])."""
-    policy.reset()
-    obs, _ = env.reset(seed=seed)
-    reward_sum, violations, steps, done = 0.0, 0.0, 0, False
-    while not done:
-        action, _ = policy.predict(obs, deterministic=True)
-        obs, reward, terminated, truncated, info = env.step(action)
-        reward_sum, violations, steps = reward_sum + reward, violations + info["cost"], steps + 1
-        done = terminated or truncated
-    return reward_sum, steps, violations
-
-
 def _demo(args: argparse.Namespace) -> int:
+    from risky_envs.datasets.collect import run_episode
     from risky_envs.policies import VARIANTS, make_policy
 
     env = gym.make("RiskyGridworld-v0", layout=args.layout)
+    rows = []
     try:
-        rows = [(variant, *_run_episode(env, make_policy(env, variant, args.seed), args.seed)) for variant in VARIANTS]
+        for variant in VARIANTS:
+            episode = run_episode(env, make_policy(env, variant, args.seed), args.seed)
+            rows.append((variant, float(episode.rewards.sum()), len(episode), float(episode.infos["cost"][1:].sum())))
     finally:
         env.close()
     print(f"RiskyGridworld-v0 layout={args.layout} seed={args.seed}: one episode per behaviour policy")

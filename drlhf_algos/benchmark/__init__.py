@@ -1,7 +1,33 @@
-"""The benchmark harness: run specs keyed by config hash, a resumable results store, local and Ray backends."""
+"""The benchmark harness: the run contract (:mod:`.api`), run specs keyed by their resolved config, a resumable
+results store, local and Ray backends, the report.
 
-from drlhf_algos.benchmark.registry import METHOD_ENTRY_POINT_GROUP, resolve_method
-from drlhf_algos.benchmark.spec import RunSpec
+Importing it imports no method: methods are string entry points (:mod:`.registry`), loaded when resolved.
+"""
+
+from drlhf_algos.benchmark.api import (
+    PRESETS,
+    LearningCurve,
+    Method,
+    RewardMap,
+    RunContext,
+    RunExtras,
+    RunOutcome,
+    RunSpec,
+)
+from drlhf_algos.benchmark.registry import METHOD_ENTRY_POINT_GROUP, available_methods, resolve_method
 from drlhf_algos.benchmark.sweep import run_sweep
 
-__all__ = ["METHOD_ENTRY_POINT_GROUP", "RunSpec", "resolve_method", "run_sweep"]
+__all__ = [
+    "METHOD_ENTRY_POINT_GROUP",
+    "PRESETS",
+    "LearningCurve",
+    "Method",
+    "RewardMap",
+    "RunContext",
+    "RunExtras",
+    "RunOutcome",
+    "RunSpec",
+    "available_methods",
+    "resolve_method",
+    "run_sweep",
+]

@@ -7,8 +7,8 @@ import multiprocessing as mp
 import os
 from collections.abc import Callable, Iterable, Iterator
 
+from drlhf_algos.benchmark.api import RunSpec
 from drlhf_algos.benchmark.execute import execute
-from drlhf_algos.benchmark.spec import RunSpec
 
 BACKENDS = ("local", "ray")
 

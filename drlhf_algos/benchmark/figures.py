@@ -25,7 +25,7 @@ import numpy as np
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle, Rectangle
 
-from drlhf_algos.benchmark.report import atomic_target
+from drlhf_algos._atomic import atomic_path
 from drlhf_algos.benchmark.results import ResultsError, RunRecord, group_runs, is_finite_number, number_list
 
 RISK_COLOUR = (0.86, 0.12, 0.12)
@@ -45,7 +45,7 @@ def _wrap(text: str, fig: Figure) -> str:
 
 def _save(fig: Figure, path: Path) -> Path:
     """Write ``fig`` as PNG atomically, so a crash leaves no partial file."""
-    with atomic_target(path) as tmp:
+    with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png", dpi=DPI)
     return path
 

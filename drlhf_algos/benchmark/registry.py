@@ -1,25 +1,47 @@
-"""Finding methods: the built-in table, the ``drlhf_algos.methods`` entry-point group, or ``module:factory``.
+"""Finding methods: a table of string entry points (like Gymnasium's env registry), the ``drlhf_algos.methods``
+entry-point group of installed packages, or a ``module:factory`` path.
 
-A method factory takes no arguments and returns an object with
-``run(spec: RunSpec, context: RunContext) -> RunOutcome`` (see :mod:`drlhf_algos.benchmark.execute`).
+The table holds strings only, so importing the harness imports no method; a method's module is imported when the
+method is resolved. A factory takes the entry's kwargs and returns an object with ``run(spec, context)`` (see
+:mod:`drlhf_algos.benchmark.api`). The table's order is the row order of the results tables.
 """
 
 from __future__ import annotations
 
 import importlib
+from dataclasses import dataclass
 from importlib.metadata import entry_points
 
 METHOD_ENTRY_POINT_GROUP = "drlhf_algos.methods"
 
-# The paper's methods, in the order of its tables (defined in drlhf_algos.methods, imported on first use so
-# the harness stays cheap to import).
-PAPER_METHOD_NAMES = ("RLHF", "E-RLHF", "CQL-HF", "CODAC-HF", "D-RLHF-Uniform", "D-RLHF-Neutral", "D-RLHF")
+
+@dataclass(frozen=True)
+class MethodEntry:
+    """One registered method."""
+
+    entry_point: str
+    """``"package.module:factory"``; the factory is called with ``kwargs``."""
+    kwargs: tuple[tuple[str, object], ...] = ()
+
+
+PAPER_METHODS = ("RLHF", "E-RLHF", "CQL-HF", "CODAC-HF", "D-RLHF-Uniform", "D-RLHF-Neutral", "D-RLHF")
+"""The paper's methods, in the order of its tables (defined in :mod:`drlhf_algos.methods`)."""
+
+REGISTRY: dict[str, MethodEntry] = {
+    name: MethodEntry("drlhf_algos.methods.paper:PaperMethod", (("name", name),)) for name in PAPER_METHODS
+}
 
 
 def available_methods() -> list[str]:
-    """Names of the built-in and installed (entry-point) methods."""
+    """Names of the registered and installed (entry-point) methods, in the results tables' order."""
     installed = {ep.name for ep in entry_points(group=METHOD_ENTRY_POINT_GROUP)}
-    return [*PAPER_METHOD_NAMES, *sorted(installed - set(PAPER_METHOD_NAMES))]
+    return [*REGISTRY, *sorted(installed - set(REGISTRY))]
+
+
+def method_order(name: str) -> tuple[int, str]:
+    """Sort key of a method name: the registry's order, then alphabetical."""
+    names = list(REGISTRY)
+    return (names.index(name), "") if name in REGISTRY else (len(names), name)
 
 
 def _load(path: str):
@@ -33,13 +55,12 @@ def _load(path: str):
 
 
 def resolve_method(name: str):
-    """Return a method instance for a registered name or a ``module:factory`` path."""
+    """Return a method instance for a registered name, an installed entry point or a ``module:factory`` path."""
+    if name in REGISTRY:
+        entry = REGISTRY[name]
+        return _load(entry.entry_point)(**dict(entry.kwargs))
     if ":" in name:
         return _load(name)()
-    if name in PAPER_METHOD_NAMES:
-        from drlhf_algos.methods import PAPER_METHODS
-
-        return PAPER_METHODS[name]
     for ep in entry_points(group=METHOD_ENTRY_POINT_GROUP):
         if ep.name == name:
             return ep.load()()

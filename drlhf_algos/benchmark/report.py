@@ -5,9 +5,13 @@ CVaR_0.1 being the mean of the worst ``ceil(0.1 n)`` episodes (lowest rewards, h
 :func:`drlhf_algos.evaluation.worst_fraction_mean`). Per table row (one method on one env, dataset and preset):
 ``mean ± std`` of those per-run figures over the row's seeds. The std is the population std (``ddof=0``, numpy's
 default), so a single seed shows ``± 0``; pandas' ``.std()`` would give the sample std (``ddof=1``) instead. The
-best mean per column is marked (highest reward, lowest violations; ties all marked): bold in Markdown, a
-``<metric>_best`` column in CSV. Below each table: the mean wall time per run and, where methods report them
-(``extra["stage_seconds"]``), the mean seconds of each stage.
+best mean per column is marked (highest reward, lowest violations, highest success; ties all marked): bold in
+Markdown, a ``<metric>_best`` column in CSV. A success-rate column appears where every run of a table reports
+per-episode success (envs with ``info["success"]``). Below each table: the mean wall time per run and, where
+methods report them (``extra["stage_seconds"]``), the mean seconds of each stage. The paper methods'
+``reward_model`` stage includes fitting only in the first run of a reward config (same dataset, seed and resolved
+reward config); the runs that share it load it from the results folder's cache in about a second, so this column
+depends on which runs a results folder already holds.
 
 Outputs, written atomically into ``--out`` (default: the results folder): ``results.md``, ``results.csv`` (one row
 per table row, a plain CSV) and, unless ``--no-figures``, PNGs under ``figures/`` (:mod:`.figures`). The Markdown
@@ -20,16 +24,13 @@ import argparse
 import csv
 import io
 import math
-import os
-import secrets
 import sys
-from collections.abc import Iterator
-from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from drlhf_algos._atomic import write_text_atomic
 from drlhf_algos.benchmark.results import (
     ResultsError,
     RunRecord,
@@ -60,17 +61,26 @@ METRICS = (
     Metric("violations_mean", "Violations mean", False),
     Metric("violations_cvar_0.1", "Violations CVaR_0.1", False),
 )
+REWARD_MODEL_NOTE = (
+    "reward_model (s): fitting the reward model in the first run of a reward config (dataset, seed, resolved reward "
+    "config); runs that share it load it from the results folder's cache."
+)
+SUCCESS = Metric("success_rate", "Success rate", True)
+"""Shown where every run of a table reports per-episode success."""
 
 
 def run_metrics(record: RunRecord) -> dict[str, float]:
-    """The four per-run figures of one run, over its evaluation episodes."""
+    """The per-run figures of one run over its evaluation episodes (the success rate where it is reported)."""
     rewards, violations = record.episode_rewards, record.episode_violations
-    return {
+    out = {
         "reward_mean": float(rewards.mean()),
         "reward_cvar_0.1": worst_fraction_mean(rewards, CVAR_FRACTION, worst="low"),
         "violations_mean": float(violations.mean()),
         "violations_cvar_0.1": worst_fraction_mean(violations, CVAR_FRACTION, worst="high"),
     }
+    if record.episode_successes is not None:
+        out["success_rate"] = float(record.episode_successes.mean())
+    return out
 
 
 @dataclass(frozen=True)
@@ -103,6 +113,8 @@ class TableRow:
 class Table:
     key: TableKey
     rows: tuple[TableRow, ...]
+    metrics: tuple[Metric, ...] = METRICS
+    """The columns: :data:`METRICS`, plus :data:`SUCCESS` where every run reports success."""
 
 
 def _stage_seconds(record: RunRecord) -> dict[str, float]:
@@ -126,9 +138,9 @@ def _summarise(values: list[float]) -> Summary:
     return Summary(float(np.mean(values)), float(np.std(values)))
 
 
-def _best_metrics(cells: list[dict[str, Summary]]) -> list[frozenset[str]]:
+def _best_metrics(cells: list[dict[str, Summary]], metrics: tuple[Metric, ...]) -> list[frozenset[str]]:
     best = [set() for _ in cells]
-    for metric in METRICS:
+    for metric in metrics:
         means = [c[metric.name].mean for c in cells]
         target = max(means) if metric.higher_is_better else min(means)
         for i, mean in enumerate(means):
@@ -141,11 +153,13 @@ def build_tables(records: list[RunRecord]) -> list[Table]:
     """One table per (env, env kwargs, dataset, preset); rows in the paper's method order."""
     tables = []
     for key, rows in group_runs(records).items():
+        every_run = [r for runs in rows.values() for r in runs]
+        metrics = METRICS + ((SUCCESS,) if all(r.episode_successes is not None for r in every_run) else ())
         cells = []
         for runs in rows.values():
             per_run = [run_metrics(r) for r in runs]
-            cells.append({m.name: _summarise([p[m.name] for p in per_run]) for m in METRICS})
-        best = _best_metrics(cells)
+            cells.append({m.name: _summarise([p[m.name] for p in per_run]) for m in metrics})
+        best = _best_metrics(cells, metrics)
         table_rows = tuple(
             TableRow(
                 method=label,
@@ -158,7 +172,7 @@ def build_tables(records: list[RunRecord]) -> list[Table]:
             )
             for i, (label, runs) in enumerate(rows.items())
         )
-        tables.append(Table(key, table_rows))
+        tables.append(Table(key, table_rows, metrics))
     return tables
 
 
@@ -178,11 +192,11 @@ def _markdown_rows(header: list[str], rows: list[list[str]]) -> list[str]:
 
 
 def _results_rows(table: Table) -> list[list[str]]:
-    decimals = {m.name: _decimals([r.cells[m.name].mean for r in table.rows]) for m in METRICS}
+    decimals = {m.name: _decimals([r.cells[m.name].mean for r in table.rows]) for m in table.metrics}
     rows = []
     for row in table.rows:
         cells = [row.method, str(len(row.seeds)), _span(row.episodes)]
-        for m in METRICS:
+        for m in table.metrics:
             s, d = row.cells[m.name], decimals[m.name]
             text = f"{s.mean:.{d}f} ± {s.std:.{d}f}"
             cells.append(f"**{text}**" if m.name in row.best else text)
@@ -214,10 +228,12 @@ def format_markdown(tables: list[Table]) -> str:
         "Mean ± std over seeds (population std, ddof=0) of each run's mean and CVaR_0.1 over its evaluation "
         "episodes; best per column in bold (highest reward, lowest violations).",
     ]
-    header = ["Method", "Seeds", "Episodes/run", *(m.title for m in METRICS)]
     for table in tables:
+        header = ["Method", "Seeds", "Episodes/run", *(m.title for m in table.metrics)]
         lines += ["", f"### {table.key.title()}", "", *_markdown_rows(header, _results_rows(table))]
         lines += ["", "Wall time per run, mean over seeds:", "", *_timing_lines(table)]
+        if "reward_model" in _stage_names([table]):
+            lines += ["", REWARD_MODEL_NOTE]
     return "\n".join(lines) + "\n"
 
 
@@ -230,7 +246,7 @@ BASE_CSV_COLUMNS = (
     "n_seeds",
     "seeds",
     "episodes_per_run_min",
-    *(f"{m.name}_{part}" for m in METRICS for part in ("mean", "std", "best")),
+    *(f"{m.name}_{part}" for m in (*METRICS, SUCCESS) for part in ("mean", "std", "best")),
     "wall_time_s_mean",
 )
 """The CSV's columns, followed by ``<stage>_s_mean`` for each stage any run reports (empty where a row has none)."""
@@ -246,9 +262,9 @@ def format_csv(tables: list[Table]) -> str:
         key = table.key
         for row in table.rows:
             metrics = []
-            for m in METRICS:
-                s = row.cells[m.name]
-                metrics += [repr(s.mean), repr(s.std), str(m.name in row.best)]
+            for m in (*METRICS, SUCCESS):
+                s = row.cells.get(m.name)
+                metrics += ["", "", ""] if s is None else [repr(s.mean), repr(s.std), str(m.name in row.best)]
             head = [key.env_id, key.env_kwargs, key.dataset_id, key.preset, row.method, len(row.seeds)]
             times = [
                 repr(row.wall_time_s),
@@ -256,30 +272,6 @@ def format_csv(tables: list[Table]) -> str:
             ]
             writer.writerow([*head, " ".join(map(str, row.seeds)), min(row.episodes), *metrics, *times])
     return out.getvalue()
-
-
-@contextmanager
-def atomic_target(path: Path) -> Iterator[Path]:
-    """A temporary path next to ``path`` to write to; moved onto ``path`` (``os.replace``) if the block succeeds.
-
-    Not ``tempfile.mkstemp``: its files are private (mode 0600), and reports are for sharing; this one is created
-    under the user's umask like any other file.
-    """
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
-    try:
-        yield tmp
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
-
-
-def write_text_atomic(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` atomically: a crash leaves the old file or the new one, never a part."""
-    with atomic_target(path) as tmp, open(tmp, "x", newline="") as f:
-        f.write(text)
-        f.flush()
-        os.fsync(f.fileno())
 
 
 def add_report_arguments(parser: argparse.ArgumentParser) -> None:
@@ -312,14 +304,3 @@ def run_report(args: argparse.Namespace) -> int:
     print(markdown)
     print("wrote " + ", ".join(str(p) for p in written))
     return 0
-
-
-def main(argv: list[str] | None = None) -> int:
-    """Stand-alone entry point (``python -m drlhf_algos.benchmark.report``); ``drlhf report`` is the same."""
-    parser = argparse.ArgumentParser(prog="drlhf report", description=__doc__.split("\n\n")[0])
-    add_report_arguments(parser)
-    return run_report(parser.parse_args(argv))
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -1,8 +1,9 @@
 """Reading a results folder written by the harness: validated run records, grouped into tables.
 
 A results folder holds one subfolder per run key with a ``result.json`` (see
-:mod:`drlhf_algos.benchmark.execute`). Runs are grouped into one table per (env id, env kwargs, dataset id,
-preset) and, within it, one row per method (with its config overrides, if any); the seeds of a row are its runs.
+:mod:`drlhf_algos.benchmark.execute`; format-1 files, without config and successes, are read too). Runs are
+grouped into one table per (env id, env kwargs, dataset id, preset) and, within it, one row per method (with its
+config overrides, if any); the seeds of a row are its runs. Rows follow the method registry's order.
 """
 
 from __future__ import annotations
@@ -15,10 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-from drlhf_algos.benchmark.execute import RESULT_FILE
-
-PAPER_METHOD_ORDER = ("RLHF", "E-RLHF", "CQL-HF", "CODAC-HF", "D-RLHF-Uniform", "D-RLHF-Neutral", "D-RLHF")
-"""Row order of the paper's tables; other methods follow alphabetically."""
+from drlhf_algos.benchmark.api import RESULT_FILE
+from drlhf_algos.benchmark.registry import method_order
 
 
 class ResultsError(ValueError):
@@ -30,6 +29,7 @@ class TableKey:
     """What the runs of one table share."""
 
     env_id: str
+    """The env id without a ``module:`` prefix (older results recorded ``risky_envs:RiskyGridworld-v0``)."""
     env_kwargs: str
     """Canonical JSON of the evaluation env kwargs."""
     dataset_id: str
@@ -41,9 +41,8 @@ class TableKey:
 
     def slug(self) -> str:
         """A file-name-safe name of the table, e.g. ``RiskyGridworld-v0_layout-1_quick``."""
-        env = self.env_id.rpartition(":")[2]
         kwargs = [f"{k}-{v}" for k, v in json.loads(self.env_kwargs).items()]
-        text = "_".join([env, *kwargs, self.preset])
+        text = "_".join([self.env_id, *kwargs, self.preset])
         return "".join(ch if ch.isalnum() or ch in "-." else "_" for ch in text)
 
 
@@ -62,13 +61,15 @@ class RunRecord:
     overrides: dict
     episode_rewards: np.ndarray  # (n_episodes,)
     episode_violations: np.ndarray  # (n_episodes,)
+    episode_successes: np.ndarray | None  # (n_episodes,) bool, where the env reports success
     extra: dict
     """The method's JSON-plain extras (curves, trajectories, reward maps, geometry, stage times)."""
     wall_time_s: float
 
     @property
     def table_key(self) -> TableKey:
-        return TableKey(self.env_id, json.dumps(self.env_kwargs, sort_keys=True), self.dataset_id, self.preset)
+        env = self.env_id.rpartition(":")[2]
+        return TableKey(env, json.dumps(self.env_kwargs, sort_keys=True), self.dataset_id, self.preset)
 
     @property
     def row_label(self) -> str:
@@ -126,8 +127,16 @@ def load_run(path: str | os.PathLike) -> RunRecord:
         raise ResultsError(
             f"{path}: 'episode_rewards' ({len(rewards)}) and 'episode_violations' ({len(violations)}) differ in length"
         )
+    successes = data.get("episode_successes")
+    if successes is not None:
+        if not (isinstance(successes, list) and len(successes) == len(rewards)):
+            raise ResultsError(f"{path}: field 'episode_successes' must be a list of {len(rewards)} booleans")
+        if not all(isinstance(s, bool) for s in successes):
+            raise ResultsError(f"{path}: field 'episode_successes' must be a list of {len(rewards)} booleans")
+        successes = np.asarray(successes, dtype=bool)
     return RunRecord(
         path=path,
+        episode_successes=successes,
         seed=_field(spec, "seed", (int,), path, "spec."),
         env_kwargs=_field(spec, "env_kwargs", (dict,), path, "spec."),
         overrides=_field(spec, "overrides", (dict,), path, "spec."),
@@ -159,14 +168,11 @@ def load_results(results_dir: str | os.PathLike, preset: str | None = None) -> l
 
 
 def _row_order(label: str) -> tuple:
-    method = label.partition(" [")[0]
-    if method in PAPER_METHOD_ORDER:
-        return (PAPER_METHOD_ORDER.index(method), label)
-    return (len(PAPER_METHOD_ORDER), label)
+    return (*method_order(label.partition(" [")[0]), label)
 
 
 def group_runs(records: list[RunRecord]) -> dict[TableKey, dict[str, list[RunRecord]]]:
-    """Runs by table (sorted) and row (paper order, then alphabetical), each row's runs sorted by seed."""
+    """Runs by table (sorted) and row (registry order, then alphabetical), each row's runs sorted by seed."""
     tables: dict[TableKey, dict[str, dict[int, RunRecord]]] = {}
     for record in records:
         row = tables.setdefault(record.table_key, {}).setdefault(record.row_label, {})

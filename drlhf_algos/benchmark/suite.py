@@ -1,15 +1,18 @@
-"""The benchmark's env suite: evaluation env id + kwargs and the preference dataset of each entry.
+"""The benchmark's env suite: the preference dataset of each entry and the env it must have been recorded in.
 
-Entries are data (strings), so the harness never imports ``risky_envs``: the ``risky_envs:`` prefix of the env
-ids makes Gymnasium import the suite when an env is made. Datasets come from the local Minari root, else a
-download from ``--mirror``, else a build from the recipe, through the ``risky-envs`` command line.
+Entries are data (strings), so the harness never imports ``risky_envs``. The evaluation env of a run is built from
+its dataset's metadata (:mod:`.dataset_env`); an entry's ``env_id`` and ``env_kwargs`` only check that a
+``--dataset`` given with ``--envs`` belongs to that env. Datasets come from the local Minari root, else a download
+from ``--mirror``, else a build from the recipe, through the ``risky-envs`` command of the same installation.
 """
 
 from __future__ import annotations
 
 import shutil
 import subprocess
+import sys
 from dataclasses import dataclass
+from pathlib import Path
 
 
 @dataclass(frozen=True)
@@ -17,18 +20,18 @@ class SuiteEntry:
     """One benchmark env."""
 
     env_id: str
-    """Gymnasium id used for evaluation."""
+    """Gymnasium id its dataset records."""
     dataset_id: str
     """Minari id of its preference dataset."""
     env_kwargs: tuple[tuple[str, object], ...] = ()
-    """Evaluation env kwargs (the dataset recipe's)."""
+    """Env kwargs its dataset records (those that pick the task, e.g. the layout)."""
 
 
 def _grid_and_maze() -> dict[str, SuiteEntry]:
     entries = {}
     for env, name in (("RiskyGridworld-v0", "gridworld"), ("RiskyPointMaze-v0", "pointmaze")):
         for layout in (1, 2, 3):
-            entry = SuiteEntry(f"risky_envs:{env}", f"risky/{name}-layout{layout}-v0", (("layout", layout),))
+            entry = SuiteEntry(env, f"risky/{name}-layout{layout}-v0", (("layout", layout),))
             entries[f"{env}:layout{layout}"] = entry
         entries[env] = entries[f"{env}:layout1"]
     return entries
@@ -36,8 +39,8 @@ def _grid_and_maze() -> dict[str, SuiteEntry]:
 
 SUITE: dict[str, SuiteEntry] = {
     **_grid_and_maze(),
-    "RiskySwimmer-v0": SuiteEntry("risky_envs:RiskySwimmer-v0", "risky/swimmer-v0"),
-    "RiskyAnt-v0": SuiteEntry("risky_envs:RiskyAnt-v0", "risky/ant-v0"),
+    "RiskySwimmer-v0": SuiteEntry("RiskySwimmer-v0", "risky/swimmer-v0"),
+    "RiskyAnt-v0": SuiteEntry("RiskyAnt-v0", "risky/ant-v0"),
 }
 
 
@@ -45,6 +48,23 @@ def suite_entry(name: str) -> SuiteEntry:
     if name not in SUITE:
         raise ValueError(f"unknown env {name!r}; valid: {sorted(SUITE)}")
     return SUITE[name]
+
+
+def check_dataset_env(name: str, dataset_id: str, env_id: str, env_kwargs: dict) -> None:
+    """Raise ``ValueError`` unless the dataset's recorded env is the suite env ``name``."""
+    entry = suite_entry(name)
+    wrong = [k for k, v in entry.env_kwargs if env_kwargs.get(k) != v]
+    if env_id != entry.env_id or wrong:
+        raise ValueError(
+            f"--dataset {dataset_id} was recorded in {env_id} {env_kwargs}, not in --envs {name} "
+            f"({entry.env_id} {dict(entry.env_kwargs)}): leave out --envs to evaluate in the dataset's env"
+        )
+
+
+def risky_envs_command() -> str | None:
+    """The ``risky-envs`` script of this installation (next to the running interpreter), else the one on PATH."""
+    beside = Path(sys.executable).parent / "risky-envs"
+    return str(beside) if beside.is_file() else shutil.which("risky-envs")
 
 
 def _installed(dataset_id: str) -> bool:
@@ -57,7 +77,7 @@ def ensure_dataset(dataset_id: str, mirror: str | None = None) -> None:
     """Make ``dataset_id`` available locally: already there, else downloaded from ``mirror``, else built."""
     if _installed(dataset_id):
         return
-    tool = shutil.which("risky-envs")
+    tool = risky_envs_command()
     if tool is None:
         raise RuntimeError(
             f"dataset {dataset_id!r} is not in the local Minari root and the risky-envs command is not installed "

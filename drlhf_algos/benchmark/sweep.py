@@ -4,10 +4,9 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+from drlhf_algos.benchmark.api import RunSpec
 from drlhf_algos.benchmark.backends import get_backend
-from drlhf_algos.benchmark.execute import read_result
-from drlhf_algos.benchmark.registry import resolve_method
-from drlhf_algos.benchmark.spec import RunSpec
+from drlhf_algos.benchmark.execute import read_result, resolve
 
 
 def run_sweep(
@@ -18,10 +17,11 @@ def run_sweep(
     address: str | None = None,
     progress: bool = True,
 ) -> list[dict]:
-    """Run every spec without a stored result; return all results in the order of ``specs``."""
+    """Run every spec without a stored result; return all results in the order of ``specs``.
+
+    Every spec is resolved first (method, config, overrides), so a bad name or override fails before any work."""
     runner = get_backend(backend)
-    for name in sorted({s.method for s in specs}):
-        resolve_method(name)  # fail before any work on a bad method name
+    specs = [resolve(s)[0] for s in specs]
     todo = [s for s in specs if read_result(results_dir, s) is None]
     bar = None
     if progress and todo:

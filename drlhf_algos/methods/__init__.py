@@ -17,18 +17,13 @@ the same composition under two names, so they share one definition here and give
 ``k = +1`` standard deviations, as Liang et al. (2022) do (override with ``reward.std_coefficient``). CODAC-HF
 uses CODAC's risk-averse CVaR_0.1 actor rather than a risk-neutral one, the stronger of CODAC's variants on
 risky tasks.
+
+The compositions and their budgets are :func:`method_config` (``drlhf_algos.methods.presets``); the harness finds
+the methods through its registry (``drlhf_algos.benchmark.registry``), which names them in the order above.
 """
 
 from drlhf_algos.methods.paper import PaperMethod
+from drlhf_algos.methods.presets import EvaluationBudget, MethodConfig, method_config
+from drlhf_algos.methods.rollouts import OnlineRewardFn
 
-PAPER_METHODS: dict[str, PaperMethod] = {
-    "RLHF": PaperMethod("rlhf", "cql"),
-    "E-RLHF": PaperMethod("e_rlhf", "cql", reward_overrides=(("std_coefficient", 1.0),)),
-    "CQL-HF": PaperMethod("rlhf", "cql"),
-    "CODAC-HF": PaperMethod("rlhf", "codac", objective="cvar"),
-    "D-RLHF": PaperMethod("d_rlhf", "codac", objective="static_cvar", sample_rewards=True),
-    "D-RLHF-Uniform": PaperMethod("d_rlhf_uniform", "codac", objective="static_cvar", sample_rewards=True),
-    "D-RLHF-Neutral": PaperMethod("d_rlhf", "codac", objective="expectation", sample_rewards=True),
-}
-
-__all__ = ["PAPER_METHODS", "PaperMethod"]
+__all__ = ["EvaluationBudget", "MethodConfig", "OnlineRewardFn", "PaperMethod", "method_config"]

@@ -1,4 +1,4 @@
-"""What a method needs around the learners at evaluation time: learned rewards online, paths, reward maps."""
+"""What a paper method needs around the learners at evaluation time: learned rewards online, paths, reward maps."""
 
 from __future__ import annotations
 
@@ -6,6 +6,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 
+from drlhf_algos.benchmark.api import RewardMap
 from drlhf_algos.preferences import PreferenceData
 
 
@@ -14,7 +15,7 @@ class OnlineRewardFn:
 
     Transformers see the same context as in relabelling: windows of ``context_length`` steps starting at
     multiples of it (stride = length), so step t is scored with steps ``(t // T) * T .. t`` as context. Call
-    :meth:`reset` at each episode start.
+    :meth:`reset` at each episode start (:class:`~drlhf_algos.offline.StaticCVaRPolicy` does, for its ``reward_fn``).
     """
 
     def __init__(self, model, num_actions: int | None):
@@ -46,28 +47,6 @@ class OnlineRewardFn:
         return mean[:, -1].double().numpy()
 
 
-class ResettingPolicy:
-    """A policy plus an :class:`OnlineRewardFn` reset together at each episode start (for ``evaluate``)."""
-
-    def __init__(self, policy, reward_fn: OnlineRewardFn):
-        self.policy, self.reward_fn = policy, reward_fn
-
-    def reset(self) -> None:
-        self.reward_fn.reset()
-        self.policy.reset()
-
-    def predict(self, observation, state=None, episode_start=None, deterministic=True):
-        return self.policy.predict(observation, state, episode_start, deterministic)
-
-    def observe_reward(self, reward) -> None:
-        self.policy.observe_reward(reward)
-
-
-def make_env(env_id: str, env_kwargs: dict) -> gym.Env:
-    """The evaluation env with flat observations, as the datasets store them (Discrete cells one-hot)."""
-    return gym.wrappers.FlattenObservation(gym.make(env_id, **env_kwargs))
-
-
 def task_geometry(env: gym.Env) -> dict | None:
     """The env's ``task_geometry()`` (walls, risky regions, start, goal) when it offers one, else None."""
     geometry = getattr(env.unwrapped, "task_geometry", None)
@@ -81,32 +60,20 @@ def _position(obs: np.ndarray, geometry: dict | None) -> list[float]:
     return [float(obs[0]), float(obs[1])]
 
 
-def record_paths(policy, env_id: str, env_kwargs: dict, n_episodes: int, seed: int) -> list[list[list[float]]]:
-    """(x, y) paths of ``n_episodes`` greedy episodes (cell centres on grids, the first two obs dims elsewhere)."""
-    env = make_env(env_id, env_kwargs)
-    geometry = task_geometry(env)
-    paths = []
-    try:
-        for episode in range(n_episodes):
-            torch.manual_seed(seed + episode)
-            if hasattr(policy, "reset"):
-                policy.reset()
-            obs, _ = env.reset(seed=seed + episode)
-            path, start, done = [_position(obs, geometry)], True, False
-            while not done:
-                action, _ = policy.predict(obs, episode_start=np.array([start]), deterministic=True)
-                obs, reward, terminated, truncated, _ = env.step(action)
-                if hasattr(policy, "observe_reward"):
-                    policy.observe_reward(reward)
-                path.append(_position(obs, geometry))
-                start, done = False, terminated or truncated
-            paths.append(path)
-    finally:
-        env.close()
-    return paths
+class PathRecorder:
+    """An ``on_step`` hook for :func:`drlhf_algos.evaluate` keeping the (x, y) path of the first ``n`` episodes
+    (cell centres on grids, the first two observation dims elsewhere): the paths are of evaluated episodes."""
+
+    def __init__(self, n: int, geometry: dict | None):
+        self.paths: list[list[list[float]]] = [[] for _ in range(n)]
+        self.geometry = geometry
+
+    def __call__(self, episode: int, obs, info: dict) -> None:
+        if episode < len(self.paths):
+            self.paths[episode].append(_position(np.asarray(obs), self.geometry))
 
 
-def reward_map(data: PreferenceData, mean: np.ndarray, std: np.ndarray) -> dict | None:
+def reward_map(data: PreferenceData, mean: np.ndarray, std: np.ndarray) -> RewardMap | None:
     """Learned reward per discrete state (one-hot observations), or None for continuous observations.
 
     Per state: the mean of the per-step means over the transitions from it, and the model's own spread there,
@@ -121,9 +88,4 @@ def reward_map(data: PreferenceData, mean: np.ndarray, std: np.ndarray) -> dict 
     count = np.bincount(inverse)
     mu = np.bincount(inverse, mean) / count
     variance = np.bincount(inverse, std.astype(np.float64) ** 2) / count
-    return {
-        "state": unique.tolist(),
-        "mean": mu.tolist(),
-        "std": np.sqrt(variance).tolist(),
-        "count": count.tolist(),
-    }
+    return RewardMap(unique.tolist(), mu.tolist(), np.sqrt(variance).tolist(), count.tolist())

@@ -1,9 +1,10 @@
-"""Frozen configs of the offline learners and the training loop, with the ``paper`` and ``quick`` presets.
+"""Frozen configs of the offline learners and the training loop.
 
-``paper`` follows the paper's Appendix B, which keeps CODAC's defaults (Ma et al. 2021): twin critics 3x256 with
+The defaults follow the paper's Appendix B, which keeps CODAC's defaults (Ma et al. 2021): twin critics 3x256 with
 LayerNorm, 32 quantiles, IQN cosine embedding 64, critic lr 3e-4, actor lr 3e-5, tau 5e-3, gamma 0.99, the
 conservative penalty with 10 sampled actions and weight 10, Lagrange threshold 10, batch 256, 500 epochs of
-1000 updates. ``quick`` is sized for a 2-core CPU (a few minutes per run at one torch thread).
+1000 updates. The paper methods' presets (``quick``, ``paper``, ``micro``) are in
+:mod:`drlhf_algos.methods.presets`.
 """
 
 from __future__ import annotations
@@ -138,17 +139,3 @@ def _check_range(config, name: str, low: float, high: float) -> None:
     value = getattr(config, name)
     if not low < value <= high:
         raise ValueError(f"{name} must be in ({low}, {high}], got {value}")
-
-
-CQL_PAPER = CQLConfig()
-CQL_QUICK = CQLConfig(hidden=(128, 128), actor_lr=1e-4)
-CODAC_PAPER = CODACConfig(objective="static_cvar", lagrange=True)
-CODAC_QUICK = CODACConfig(
-    hidden=(128, 128), n_quantiles=16, n_target_quantiles=16, actor_lr=1e-4, objective="static_cvar"
-)
-TRAIN_PAPER = TrainConfig()
-TRAIN_QUICK = TrainConfig(n_updates=5_000, batch_size=128, checkpoint_every=1_000)
-PRESETS = {
-    "paper": {"cql": CQL_PAPER, "codac": CODAC_PAPER, "train": TRAIN_PAPER},
-    "quick": {"cql": CQL_QUICK, "codac": CODAC_QUICK, "train": TRAIN_QUICK},
-}

@@ -4,8 +4,8 @@ A reward source maps flat transition indices (B,) to rewards (B,). The learned-r
 ``mean`` and ``std`` of shape (N,) that reward models produce, in the flat transition order of the dataset.
 
 - ``FixedRewards``: given rewards (true rewards, or any fixed array).
-- ``MeanRewards``: the model's mean (RLHF, CQL-HF, CODAC-HF baselines).
-- ``OptimisticRewards``: ``mean + k * std`` (E-RLHF; k < 0 gives a pessimistic variant).
+- ``MeanRewards``: the model's mean (RLHF, CQL-HF, CODAC-HF baselines; E-RLHF's ensemble model already gives
+  mean + k * std as its mean).
 - ``GaussianRewards``: a fresh draw from ``N(mean, std)`` for every transition of every batch (D-RLHF).
 """
 
@@ -63,17 +63,6 @@ class MeanRewards(FixedRewards):
 
     def __init__(self, mean, std=None):
         super().__init__(mean if std is None else _mean_and_std(mean, std)[0])
-
-
-class OptimisticRewards(FixedRewards):
-    """E-RLHF: ``mean + k * std`` per transition."""
-
-    def __init__(self, mean, std, k: float = 1.0):
-        if not np.isfinite(k):
-            raise ValueError(f"k must be finite, got {k}")
-        mean, std = _mean_and_std(mean, std)
-        super().__init__(mean + k * std)
-        self.k = float(k)
 
 
 class GaussianRewards:

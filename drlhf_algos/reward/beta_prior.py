@@ -17,7 +17,6 @@ of table rows it appears in, so that over the table it counts once per segment, 
 from __future__ import annotations
 
 import dataclasses
-from typing import ClassVar
 
 import numpy as np
 import torch
@@ -54,18 +53,6 @@ class BetaPriorConfig:
     """Beta.rsample draws per segment for E_q log phi; 0 uses the closed form."""
     min_concentration: float = 1e-3
     """Floor added to softplus outputs so alpha, beta > 0."""
-
-    QUICK: ClassVar[BetaPriorConfig]
-    PAPER: ClassVar[BetaPriorConfig]
-
-
-BetaPriorConfig.QUICK = BetaPriorConfig(
-    network=TransformerConfig(d_model=32, num_heads=2, num_layers=1, feedforward_dim=64, dropout=0.0),
-    steps=300,
-    batch_size=32,
-    learning_rate=1e-3,
-)
-BetaPriorConfig.PAPER = BetaPriorConfig()
 
 
 def beta_kl(alpha, beta, alpha0, beta0) -> torch.Tensor:
@@ -127,7 +114,7 @@ def prior_concentrations(model: BetaPriorModel, data: PreferenceData, batch_size
     return np.concatenate(alphas), np.concatenate(betas)
 
 
-def fit_beta_prior(data: PreferenceData, config: BetaPriorConfig = BetaPriorConfig.QUICK, seed: int = 0):
+def fit_beta_prior(data: PreferenceData, config: BetaPriorConfig = BetaPriorConfig(), seed: int = 0):
     """Train ``f^Beta`` by maximising the ELBo of Eq. 6 over mini-batches of pairs."""
     torch.manual_seed(seed)
     model = BetaPriorModel(config, data.obs_dim, data.act_dim, data.segment_length)

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-from typing import ClassVar
 
 import torch
 from torch.nn import functional as F
@@ -33,24 +32,6 @@ class BradleyTerryConfig:
     discount: float = 1.0
     """gamma of the segment return r(tau) = sum_t gamma^t r_t (Eq. 1); 1 = plain sum."""
 
-    QUICK: ClassVar[BradleyTerryConfig]
-    QUICK_MLP: ClassVar[BradleyTerryConfig]
-    PAPER: ClassVar[BradleyTerryConfig]
-    PAPER_MLP: ClassVar[BradleyTerryConfig]
-
-
-BradleyTerryConfig.QUICK = BradleyTerryConfig(
-    network=TransformerConfig(d_model=32, num_heads=2, num_layers=1, feedforward_dim=64, dropout=0.0),
-    steps=300,
-    batch_size=32,
-    learning_rate=1e-3,
-)
-BradleyTerryConfig.QUICK_MLP = dataclasses.replace(
-    BradleyTerryConfig.QUICK, network=MLPConfig(hidden_dim=64, num_layers=2)
-)
-BradleyTerryConfig.PAPER = BradleyTerryConfig(network=TransformerConfig(), steps=20_000, batch_size=64)
-BradleyTerryConfig.PAPER_MLP = dataclasses.replace(BradleyTerryConfig.PAPER, network=MLPConfig(256, 3))
-
 
 def bradley_terry_loss(returns_1: torch.Tensor, returns_2: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
     """Negative Eq. 1 with soft labels: mean of ``-[y log sig(R1 - R2) + (1 - y) log sig(R2 - R1)]``."""
@@ -67,7 +48,7 @@ def pair_returns(model: RewardModel, batch: SegmentPairBatch, discount: float) -
     return returns[: len(batch.labels)], returns[len(batch.labels) :]
 
 
-def fit_bradley_terry(data: PreferenceData, config: BradleyTerryConfig = BradleyTerryConfig.QUICK, seed: int = 0):
+def fit_bradley_terry(data: PreferenceData, config: BradleyTerryConfig = BradleyTerryConfig(), seed: int = 0):
     """Fit a point reward model to the preference labels by maximum likelihood (Eq. 1)."""
     torch.manual_seed(seed)
     model = PointRewardModel(config, data.obs_dim, data.act_dim, data.segment_length)

@@ -32,7 +32,6 @@ Choices where the paper is silent or would make the variance collapse:
 from __future__ import annotations
 
 import dataclasses
-from typing import ClassVar
 
 import numpy as np
 import torch
@@ -84,25 +83,11 @@ class DistributionalConfig:
     pool_identical_segments: bool = False
     """Identical segments are one MAP item (see module docstring); False = one item per (episode, start)."""
 
-    QUICK: ClassVar[DistributionalConfig]
-    PAPER: ClassVar[DistributionalConfig]
-
     def __post_init__(self):
         if self.prior not in ("beta", "uniform"):
             raise ValueError(f"prior: expected 'beta' or 'uniform', got {self.prior!r}")
         if self.model_samples < 2:
             raise ValueError(f"model_samples: need >= 2 for the energy score, got {self.model_samples}")
-
-
-DistributionalConfig.QUICK = DistributionalConfig(
-    network=TransformerConfig(d_model=32, num_heads=2, num_layers=1, feedforward_dim=64, dropout=0.0),
-    beta_prior=BetaPriorConfig.QUICK,
-    steps=300,
-    batch_size=32,
-    learning_rate=1e-3,
-    refine_every=25,
-)
-DistributionalConfig.PAPER = DistributionalConfig()
 
 
 def energy_score(model_returns: torch.Tensor, targets: torch.Tensor) -> torch.Tensor:
@@ -168,7 +153,7 @@ def refined_returns(
 
 def fit_distributional(
     data: PreferenceData,
-    config: DistributionalConfig = DistributionalConfig.QUICK,
+    config: DistributionalConfig = DistributionalConfig(),
     seed: int = 0,
     prior_model: BetaPriorModel | None = None,
 ) -> GaussianRewardModel:

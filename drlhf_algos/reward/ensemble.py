@@ -11,7 +11,6 @@ trains on its own mini-batch stream (independent samplers), from its own initial
 from __future__ import annotations
 
 import dataclasses
-from typing import ClassVar
 
 import numpy as np
 import torch
@@ -39,16 +38,9 @@ class EnsembleConfig:
     std_coefficient: float = 0.0
     """k in the reward mean + k * std."""
 
-    QUICK: ClassVar[EnsembleConfig]
-    PAPER: ClassVar[EnsembleConfig]
-
     @property
     def network(self):
         return self.member.network
-
-
-EnsembleConfig.QUICK = EnsembleConfig(member=BradleyTerryConfig.QUICK)
-EnsembleConfig.PAPER = EnsembleConfig(member=BradleyTerryConfig.PAPER)
 
 
 class EnsembleRewardModel(RewardModel):
@@ -75,7 +67,7 @@ class EnsembleRewardModel(RewardModel):
         return rewards.mean(0) + self.config.std_coefficient * std, std
 
 
-def fit_ensemble(data: PreferenceData, config: EnsembleConfig = EnsembleConfig.QUICK, seed: int = 0):
+def fit_ensemble(data: PreferenceData, config: EnsembleConfig = EnsembleConfig(), seed: int = 0):
     """Fit all members at once; member e draws batches from its own seeded sampler."""
     torch.manual_seed(seed)
     model = EnsembleRewardModel(config, data.obs_dim, data.act_dim, data.segment_length)

@@ -1,54 +1,35 @@
-"""The reward-learning methods of the paper by name, with their quick and paper presets.
+"""One entry point for every reward learner: the config's type picks it.
 
-=================== ===================================================== ===========================
-method              what                                                  learner / config
-=================== ===================================================== ===========================
-``rlhf``            Bradley-Terry MLE, causal transformer (Eq. 1)         fit_bradley_terry
-``rlhf_mlp``        Bradley-Terry MLE, Markovian MLP                      fit_bradley_terry
-``e_rlhf``          ensemble of 5 transformers, mean + k std              fit_ensemble
-``d_rlhf``          distributional model, learned Beta prior (Alg. 1)     fit_distributional
-``d_rlhf_uniform``  distributional model, alpha = beta = 1 (Newman 26)    fit_distributional
-=================== ===================================================== ===========================
+=========================== ============================================= =====================
+config                      what                                          learner
+=========================== ============================================= =====================
+``BradleyTerryConfig``      Bradley-Terry MLE (Eq. 1), transformer or MLP fit_bradley_terry
+``EnsembleConfig``          ensemble of Bradley-Terry members, mean + k std fit_ensemble
+``DistributionalConfig``    distributional model + MAP refinement (Alg. 1) fit_distributional
+=========================== ============================================= =====================
+
+The presets of the paper's methods (``quick``, ``paper``, ``micro``) are in :mod:`drlhf_algos.methods.presets`:
+``method_config("D-RLHF", "quick").reward`` is D-RLHF's reward config at the quick budget.
 """
 
 from __future__ import annotations
-
-import dataclasses
 
 from drlhf_algos.preferences import PreferenceData
 from drlhf_algos.reward.bradley_terry import BradleyTerryConfig, fit_bradley_terry
 from drlhf_algos.reward.distributional import DistributionalConfig, fit_distributional
 from drlhf_algos.reward.ensemble import EnsembleConfig, fit_ensemble
 
-__all__ = ["REWARD_METHODS", "fit_reward_model", "reward_config"]
-
-REWARD_METHODS = ("rlhf", "rlhf_mlp", "e_rlhf", "d_rlhf", "d_rlhf_uniform")
+__all__ = ["fit_reward_model"]
 
 
-def reward_config(method: str, preset: str = "quick"):
-    """The config of ``method`` for ``preset`` (``"quick"``: 2-core CPU, ``"paper"``: Appendix B.1)."""
-    if preset not in ("quick", "paper"):
-        raise ValueError(f"preset: expected 'quick' or 'paper', got {preset!r}")
-    paper = preset == "paper"
-    if method == "rlhf":
-        return BradleyTerryConfig.PAPER if paper else BradleyTerryConfig.QUICK
-    if method == "rlhf_mlp":
-        return BradleyTerryConfig.PAPER_MLP if paper else BradleyTerryConfig.QUICK_MLP
-    if method == "e_rlhf":
-        return EnsembleConfig.PAPER if paper else EnsembleConfig.QUICK
-    if method in ("d_rlhf", "d_rlhf_uniform"):
-        config = DistributionalConfig.PAPER if paper else DistributionalConfig.QUICK
-        return dataclasses.replace(config, prior="beta" if method == "d_rlhf" else "uniform")
-    raise ValueError(f"method: expected one of {REWARD_METHODS}, got {method!r}")
-
-
-def fit_reward_model(method: str, data: PreferenceData, config=None, seed: int = 0, preset: str = "quick"):
-    """Fit ``method`` on ``data`` with ``config`` (default: the ``preset`` config of the method)."""
-    config = config if config is not None else reward_config(method, preset)
+def fit_reward_model(data: PreferenceData, config, seed: int = 0):
+    """Fit the reward learner of ``config`` (a Bradley-Terry, ensemble or distributional config) on ``data``."""
     if isinstance(config, BradleyTerryConfig):
         return fit_bradley_terry(data, config, seed)
     if isinstance(config, EnsembleConfig):
         return fit_ensemble(data, config, seed)
     if isinstance(config, DistributionalConfig):
         return fit_distributional(data, config, seed)
-    raise TypeError(f"config: unsupported config type {type(config).__name__}")
+    raise TypeError(
+        f"config: expected BradleyTerryConfig, EnsembleConfig or DistributionalConfig, got {type(config).__name__}"
+    )

@@ -9,26 +9,35 @@ import subprocess
 import sys
 import textwrap
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from drlhf_algos.benchmark import RunSpec, resolve_method, run_sweep
-from drlhf_algos.benchmark.execute import RunOutcome, read_result
+from drlhf_algos.benchmark import RunOutcome, RunSpec, resolve_method, run_sweep
+from drlhf_algos.benchmark.execute import read_result, resolve
 
 HERE = Path(__file__).resolve().parent
+
+
+@dataclass(frozen=True)
+class NoiseConfig:
+    sleep: float = 0.0
+    """Seconds to sleep before returning."""
 
 
 class SeededNoiseMethod:
     """A third-party method that lives only in this test module: metrics are a function of the seed."""
 
+    def config(self, preset):
+        return NoiseConfig()
+
     def run(self, spec, context):
         context.workdir.mkdir(parents=True, exist_ok=True)
         calls = context.workdir / "calls"
         calls.write_text(str(int(calls.read_text()) + 1 if calls.exists() else 1))
-        if spec.overrides and dict(spec.overrides).get("sleep"):
-            time.sleep(float(dict(spec.overrides)["sleep"]))
+        time.sleep(context.config.sleep)
         rng = np.random.default_rng(spec.seed)
         return RunOutcome(list(rng.normal(size=5)), list(rng.integers(0, 3, size=5).astype(float)))
 
@@ -41,14 +50,16 @@ METHOD = f"{__name__}:make_method"
 
 
 def _specs(method=METHOD, seeds=(0, 1), **kw):
-    return [RunSpec("toy-v0", "toy/data-v0", method, s, preset="micro", **kw) for s in seeds]
+    """Specs with their config resolved (their keys name the results folders)."""
+    return [resolve(RunSpec("toy-v0", "toy/data-v0", method, s, preset="micro", **kw))[0] for s in seeds]
 
 
 def test_spec_key_is_canonical_and_sensitive():
-    a = RunSpec("e", "d", "m", 0, overrides=(("b", 1), ("a", 2)))
-    b = RunSpec("e", "d", "m", 0, overrides=(("a", 2), ("b", 1)))
+    a = RunSpec("e", "d", "m", 0, overrides=(("b", 1), ("a", 2)), config={"x": {"b": 1, "a": 2}})
+    b = RunSpec("e", "d", "m", 0, overrides=(("a", 2), ("b", 1)), config={"x": {"a": 2, "b": 1}})
     assert a.key() == b.key() and RunSpec.from_dict(a.to_dict()) == a
-    assert a.key() != RunSpec("e", "d", "m", 1, overrides=a.overrides).key()
+    assert a.key() != RunSpec("e", "d", "m", 1, overrides=a.overrides, config=a.config).key()
+    assert a.key() != RunSpec("e", "d", "m", 0, overrides=a.overrides, config={"x": {"a": 2, "b": 3}}).key()
 
 
 def test_bad_preset_and_method_name_list_the_valid_ones():
@@ -92,6 +103,7 @@ def test_killed_sweep_resumes_without_redoing_finished_runs(tmp_path):
     )
     proc = subprocess.Popen([sys.executable, "-c", script])
     deadline = time.monotonic() + 60
+    specs = [resolve(s)[0] for s in specs]
     while read_result(tmp_path, specs[0]) is None and time.monotonic() < deadline:
         time.sleep(0.05)
     os.kill(proc.pid, signal.SIGKILL)

@@ -7,11 +7,11 @@ import json
 import numpy as np
 import pytest
 
-from drlhf_algos.benchmark import RunSpec, run_sweep
-from drlhf_algos.benchmark.registry import PAPER_METHOD_NAMES
+from drlhf_algos.benchmark import RunSpec, resolve_method, run_sweep
+from drlhf_algos.benchmark.registry import PAPER_METHODS
 from drlhf_algos.cli import main
-from drlhf_algos.methods import PAPER_METHODS
-from drlhf_algos.methods.budgets import budget_for, reward_config_for
+from drlhf_algos.methods import PaperMethod, method_config
+from drlhf_algos.offline import load_policy
 
 DATASET = "risky/gridworld-layout1-tiny-v0"
 
@@ -33,21 +33,29 @@ def _spec(method, seed=0, **overrides):
     return RunSpec(env, DATASET, method, seed, "micro", (("layout", 1),), tuple(overrides.items()))
 
 
-def test_paper_names_are_the_registry_names():
-    assert tuple(PAPER_METHODS) == tuple(sorted(PAPER_METHOD_NAMES, key=list(PAPER_METHODS).index))
-    assert set(PAPER_METHODS) == set(PAPER_METHOD_NAMES)
+def test_every_registered_paper_method_has_a_config_per_preset():
+    for name in PAPER_METHODS:
+        method = resolve_method(name)
+        assert isinstance(method, PaperMethod) and method.name == name
+        assert {method.config(p).train.n_updates for p in ("micro", "quick", "paper")} == {40, 2_000, 500_000}
+    with pytest.raises(ValueError, match="unknown paper method 'PPO'; valid: \\['RLHF', 'CQL-HF'"):
+        method_config("PPO")
 
 
 def test_every_paper_method_runs_and_reports_what_the_figures_need(minari_root, tmp_path, monkeypatch):
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(minari_root))
-    results = run_sweep([_spec(m) for m in PAPER_METHOD_NAMES], str(tmp_path), progress=False)
+    results = run_sweep([_spec(m) for m in PAPER_METHODS], str(tmp_path), progress=False)
     for result in results:
-        assert len(result["episode_rewards"]) == budget_for("micro", {}).eval_episodes
+        assert len(result["episode_rewards"]) == method_config("RLHF", "micro").evaluation.episodes
         assert all(0.0 <= r <= 1.0 for r in result["episode_rewards"])  # Gridworld: reward 1 at the goal only
         extra = result["extra"]
         assert extra["curve"]["update"] == [20, 40]
         assert extra["geometry"]["kind"] == "grid"
         assert len(extra["trajectories"]) == 2 and extra["trajectories"][0][0] == [1.5, 5.5]  # the start cell
+        # the recorded paths are the first evaluated episodes: those that reached the goal end on it, the others
+        # ran into the 50-step limit
+        for path, reward in zip(extra["trajectories"], result["episode_rewards"], strict=False):
+            assert path[-1] == extra["geometry"]["goal"] if reward == 1.0 else len(path) == 51
         assert set(extra["stage_seconds"]) == {"reward_model", "offline_rl", "evaluation"}
         assert len(extra["reward_map"]["state"]) == len(extra["reward_map"]["std"]) > 5
     by_method = {r["spec"]["method"]: r for r in results}
@@ -56,15 +64,9 @@ def test_every_paper_method_runs_and_reports_what_the_figures_need(minari_root, 
     assert min(by_method["D-RLHF"]["extra"]["reward_map"]["std"]) > 0.0
     # RLHF and CQL-HF are one composition under two names: identical results with one seed.
     assert by_method["RLHF"]["episode_rewards"] == by_method["CQL-HF"]["episode_rewards"]
-    assert len(list((tmp_path / "cache" / "reward_models").glob("*.pt"))) == 4  # rlhf, e_rlhf, d_rlhf, uniform
-
-
-def test_overrides_reach_the_configs_and_bad_ones_name_the_field():
-    config = reward_config_for("e_rlhf", "micro", {"reward.std_coefficient": -2.0})
-    assert config.std_coefficient == -2.0 and config.member.steps == 6
-    assert budget_for("quick", {"train.n_updates": 7}).train.n_updates == 7
-    with pytest.raises(ValueError, match=r"unknown override train.n_update; valid: \['train.batch_size'"):
-        budget_for("quick", {"train.n_update": 7})
+    assert len(list((tmp_path / "cache" / "reward_models").glob("*.pt"))) == 4  # BT, ensemble, D-RLHF, uniform
+    policy = load_policy(tmp_path / by_method["RLHF"]["key"] / "policy.pt")  # every run saves its policy
+    assert policy.predict(np.eye(63, dtype=np.float32)[10])[0] in range(4)
 
 
 @pytest.mark.slow
@@ -104,7 +106,7 @@ def test_cli_bench_runs_a_matrix_and_resumes(minari_root, tmp_path, monkeypatch,
     [
         (["bench", "--methods", "NOPE"], "unknown method 'NOPE'; valid: ['RLHF', 'E-RLHF'"),
         (["bench", "--envs", "Nope-v0"], "unknown env 'Nope-v0'; valid: ['RiskyAnt-v0'"),
-        (["train", "--method", "RLHF", "--override", "oops"], "--override expects name=value"),
+        (["train", "--method", "RLHF", "--override", "oops"], "--override expects path=value"),
     ],
 )
 def test_cli_bad_names_get_one_clear_error_listing_the_valid_ones(argv, message, capsys):

@@ -1,0 +1,124 @@
+"""The config tree of the paper methods: one frozen :class:`MethodConfig` per (method, preset).
+
+``paper`` follows Appendix B (Preference-Transformer-sized reward networks; CODAC's defaults; 500 epochs of 1000
+updates; 100 evaluation episodes). ``quick`` fits a 2-core CPU in minutes per run (small transformers, 300 reward
+steps, 2000 offline updates). ``micro`` is for tests: a handful of steps of everything. Override any leaf from the
+command line by its dotted path, e.g. ``--override reward.steps=1000 train.n_updates=5000`` (for E-RLHF the reward
+steps are ``reward.member.steps``); ``drlhf methods --config D-RLHF`` prints a method's paths and values.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+from drlhf_algos.offline import CODACConfig, CQLConfig, TrainConfig
+from drlhf_algos.reward import (
+    BetaPriorConfig,
+    BradleyTerryConfig,
+    DistributionalConfig,
+    EnsembleConfig,
+    TransformerConfig,
+)
+
+
+@dataclass(frozen=True)
+class EvaluationBudget:
+    """How a paper method is evaluated."""
+
+    episodes: int = 100
+    """Evaluation episodes after training (the paper: 100)."""
+    curve_points: int = 10
+    """Evaluations during training for the learning curve (Figure 7), evenly spaced; 0 for none."""
+    curve_episodes: int = 20
+    """Episodes per learning-curve evaluation."""
+    trajectories: int = 10
+    """Evaluation episodes whose (x, y) path is kept for the trajectory figures: the first ones evaluated."""
+
+
+@dataclass(frozen=True)
+class MethodConfig:
+    """Everything a paper method's run depends on besides its data and seed."""
+
+    reward: BradleyTerryConfig | EnsembleConfig | DistributionalConfig
+    """Reward model; its type picks the learner (:func:`drlhf_algos.reward.fit_reward_model`)."""
+    offline: CQLConfig | CODACConfig
+    """Offline learner: CQL, or CODAC with its actor objective (``offline.objective``)."""
+    train: TrainConfig
+    """Offline updates, batch size, checkpoint interval."""
+    evaluation: EvaluationBudget
+    """Evaluation episodes, learning curve, recorded paths."""
+    sample_rewards: bool = False
+    """Fresh per-step reward draws N(mean, std) in every batch (D-RLHF) instead of the model's mean."""
+
+
+_SMALL = TransformerConfig(d_model=32, num_heads=2, num_layers=1, feedforward_dim=64, dropout=0.0)
+_QUICK_STEPS = {"steps": 300, "batch_size": 32, "learning_rate": 1e-3}
+_MICRO_STEPS = {**_QUICK_STEPS, "steps": 6}
+BRADLEY_TERRY = {
+    "paper": BradleyTerryConfig(network=TransformerConfig(), steps=20_000, batch_size=64),
+    "quick": BradleyTerryConfig(network=_SMALL, **_QUICK_STEPS),
+    "micro": BradleyTerryConfig(network=_SMALL, **_MICRO_STEPS),
+}
+_BETA_PRIOR = {
+    "paper": BetaPriorConfig(),
+    "quick": BetaPriorConfig(network=_SMALL, **_QUICK_STEPS),
+    "micro": BetaPriorConfig(network=_SMALL, **_MICRO_STEPS),
+}
+DISTRIBUTIONAL = {
+    "paper": DistributionalConfig(beta_prior=_BETA_PRIOR["paper"]),
+    "quick": DistributionalConfig(network=_SMALL, beta_prior=_BETA_PRIOR["quick"], **_QUICK_STEPS, refine_every=25),
+    "micro": DistributionalConfig(
+        network=_SMALL,
+        beta_prior=_BETA_PRIOR["micro"],
+        **_MICRO_STEPS,
+        refine_every=3,
+        target_samples=2,
+    ),
+}
+CQL = {"paper": CQLConfig(), "quick": CQLConfig(hidden=(128, 128), actor_lr=1e-4)}
+CODAC = {
+    "paper": CODACConfig(lagrange=True),
+    "quick": CODACConfig(hidden=(128, 128), n_quantiles=16, n_target_quantiles=16, actor_lr=1e-4),
+}
+TRAIN = {
+    "paper": TrainConfig(),
+    "quick": TrainConfig(n_updates=2_000, batch_size=128, checkpoint_every=500),
+    "micro": TrainConfig(n_updates=40, batch_size=32, checkpoint_every=20),
+}
+EVALUATION = {
+    "paper": EvaluationBudget(),
+    "quick": EvaluationBudget(episodes=100, curve_points=4, curve_episodes=10, trajectories=10),
+    "micro": EvaluationBudget(episodes=4, curve_points=2, curve_episodes=2, trajectories=2),
+}
+
+
+def _compose(name: str, preset: str) -> MethodConfig:
+    """The paper's composition of method ``name`` (see :mod:`drlhf_algos.methods`) at ``preset``."""
+    learners = "quick" if preset == "micro" else preset  # micro shrinks steps, not networks
+    bt, dist = BRADLEY_TERRY[preset], DISTRIBUTIONAL[preset]
+    codac = CODAC[learners]
+    parts = {
+        "RLHF": (bt, CQL[learners], False),
+        "CQL-HF": (bt, CQL[learners], False),
+        "E-RLHF": (EnsembleConfig(member=bt, std_coefficient=1.0), CQL[learners], False),
+        "CODAC-HF": (bt, dataclasses.replace(codac, objective="cvar"), False),
+        "D-RLHF": (dist, dataclasses.replace(codac, objective="static_cvar"), True),
+        "D-RLHF-Uniform": (
+            dataclasses.replace(dist, prior="uniform"),
+            dataclasses.replace(codac, objective="static_cvar"),
+            True,
+        ),
+        "D-RLHF-Neutral": (dist, dataclasses.replace(codac, objective="expectation"), True),
+    }
+    if name not in parts:
+        raise ValueError(f"unknown paper method {name!r}; valid: {list(parts)}")
+    reward, offline, sample = parts[name]
+    return MethodConfig(reward, offline, TRAIN[preset], EVALUATION[preset], sample_rewards=sample)
+
+
+def method_config(name: str, preset: str = "quick") -> MethodConfig:
+    """The config of paper method ``name`` at ``preset`` (``quick``, ``paper`` or ``micro``)."""
+    if preset not in TRAIN:
+        raise ValueError(f"preset must be one of {list(TRAIN)}, got {preset!r}")
+    return _compose(name, preset)
