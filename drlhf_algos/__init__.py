@@ -1,10 +1,12 @@
 """Risk-aware offline RLHF: preference data, reward learning, offline RL, evaluation and benchmark.
 
 This package never imports ``risky_envs``: it consumes any dataset in the documented preference schema.
-The top level exports the pipeline's main entry points; each subpackage documents the rest.
+The top level exports the pipeline's main entry points; each subpackage documents the rest. The benchmark's run
+contract (what a third-party method implements) is :mod:`drlhf_algos.benchmark.api`.
 """
 
 from drlhf_algos.evaluation import evaluate
+from drlhf_algos.methods import method_config
 from drlhf_algos.offline import learned_policy, load_policy, make_learner, train
 from drlhf_algos.preferences import PreferenceData, from_minari, from_npz, from_uni_rlhf
 from drlhf_algos.reward import fit_reward_model, load_model, map_log_strengths, relabel, save_model
@@ -23,6 +25,7 @@ __all__ = [
     "load_policy",
     "make_learner",
     "map_log_strengths",
+    "method_config",
     "relabel",
     "save_model",
     "train",

@@ -227,8 +227,11 @@ class StaticCVaRPolicy(_Policy):
             self._update_threshold(np.asarray(self.reward_fn(obs, actions))[pending], np.flatnonzero(pending))
 
 
-def load_policy(path: str | os.PathLike, device: str = "cpu"):
-    """Rebuild a policy saved with ``save`` (``torch.load(weights_only=True)``) on ``device``."""
+def load_policy(path: str | os.PathLike, device: str = "cpu", reward_fn=None):
+    """Rebuild a policy saved with ``save`` (``torch.load(weights_only=True)``) on ``device``.
+
+    ``reward_fn`` (static-CVaR policies only) is not saved with the policy: pass it again to move the threshold by
+    the learned rewards the critic was trained on."""
     record = torch.load(path, weights_only=True, map_location=device)
     if not isinstance(record, dict) or record.get("format") != FORMAT:
         raise ValueError(f"{path} is not a saved drlhf_algos policy ({FORMAT})")
@@ -237,4 +240,8 @@ def load_policy(path: str | os.PathLike, device: str = "cpu"):
     kwargs = dict(record["kwargs"])
     if "threshold_range" in kwargs:
         kwargs["threshold_range"] = tuple(kwargs["threshold_range"])
+    if reward_fn is not None:
+        if record["class"] != StaticCVaRPolicy.__name__:
+            raise ValueError(f"reward_fn: only static-CVaR policies take one, {path} holds a {record['class']}")
+        kwargs["reward_fn"] = reward_fn
     return classes[record["class"]](**networks, **kwargs)

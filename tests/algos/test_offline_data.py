@@ -8,10 +8,9 @@ from drlhf_algos.offline import (
     GaussianRewards,
     MeanRewards,
     OfflineDataset,
-    OptimisticRewards,
     RewardSource,
-    threshold_range_from_data,
 )
+from drlhf_algos.offline.static_cvar import threshold_range_from_data
 
 
 def _dataset(n=6, discrete=False, truncations=None):
@@ -64,12 +63,11 @@ def test_dataset_rejects_bad_arrays_naming_the_field(kwargs, match):
         OfflineDataset(**{**arrays, **kwargs})
 
 
-def test_fixed_mean_and_optimistic_rewards_are_deterministic():
+def test_fixed_and_mean_rewards_are_deterministic():
     mean, std = np.array([1.0, -2.0, 0.5]), np.array([0.1, 0.2, 0.0])
     rng, idx = np.random.default_rng(0), np.array([2, 0, 0])
     assert FixedRewards(mean)(idx, rng).tolist() == [0.5, 1.0, 1.0]
     assert MeanRewards(mean, std)(idx, rng).tolist() == [0.5, 1.0, 1.0]
-    assert OptimisticRewards(mean, std, k=2.0)(idx, rng) == pytest.approx([0.5, 1.2, 1.2])
     assert all(isinstance(s, RewardSource) for s in (FixedRewards(mean), GaussianRewards(mean, std)))
 
 
@@ -91,7 +89,7 @@ def test_gaussian_rewards_are_fresh_per_call_with_the_model_statistics():
     [
         (lambda: GaussianRewards(np.zeros(3), np.zeros(2)), "std has shape"),
         (lambda: GaussianRewards(np.zeros(3), -np.ones(3)), "std must be non-negative"),
-        (lambda: OptimisticRewards(np.array([np.nan]), np.zeros(1)), "mean contains non-finite"),
+        (lambda: MeanRewards(np.array([np.nan]), np.zeros(1)), "mean contains non-finite"),
         (lambda: FixedRewards(np.zeros((2, 2))), r"rewards must have shape \(N,\)"),
     ],
 )

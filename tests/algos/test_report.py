@@ -11,8 +11,9 @@ import numpy as np
 import pytest
 
 from drlhf_algos.benchmark.figures import draw_figures
-from drlhf_algos.benchmark.report import build_tables, format_csv, format_markdown, main
+from drlhf_algos.benchmark.report import build_tables, format_csv, format_markdown
 from drlhf_algos.benchmark.results import ResultsError, load_results
+from drlhf_algos.cli import main as drlhf
 
 GRID = "RiskyGridworld-v0"
 
@@ -138,7 +139,7 @@ def test_csv_is_one_plain_row_per_method_with_flags(results):
 
 def test_cli_writes_markdown_csv_and_prints_the_table(results, tmp_path, capsys):
     out = tmp_path / "report"
-    assert main([str(results), "--out", str(out), "--no-figures"]) == 0
+    assert drlhf(["report", str(results), "--out", str(out), "--no-figures"]) == 0
     printed = capsys.readouterr().out
     assert (out / "results.md").read_text() in printed
     assert (out / "results.csv").read_text().startswith("env_id,env_kwargs,dataset_id,preset,method,n_seeds")
@@ -179,7 +180,7 @@ def test_empty_folder_unreadable_json_and_duplicates_give_clear_errors(tmp_path,
     _write_run(tmp_path / "p", "RLHF", 0, [1.0], [0.0], preset="micro")
     with pytest.raises(ResultsError, match=r"no runs of preset 'quick' .* presets \['micro'\]"):
         load_results(tmp_path / "p", preset="quick")
-    assert main([str(tmp_path / "missing")]) == 2
+    assert drlhf(["report", str(tmp_path / "missing")]) == 2
     assert "does not exist" in capsys.readouterr().err
     first = _write_run(tmp_path / "a", "RLHF", 0, [1.0], [0.0])
     second = _write_run(tmp_path / "b", "RLHF", 0, [1.0], [0.0])
@@ -259,7 +260,7 @@ def test_runs_without_extras_draw_nothing_and_bad_extras_name_the_field(tmp_path
 def test_a_failed_write_keeps_the_old_file_and_leaves_no_temporary(tmp_path, monkeypatch):
     import os
 
-    from drlhf_algos.benchmark.report import write_text_atomic
+    from drlhf_algos._atomic import write_text_atomic
 
     target = tmp_path / "results.md"
     write_text_atomic(target, "old\n")

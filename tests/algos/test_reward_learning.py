@@ -74,10 +74,12 @@ def test_distributional_model_recovers_the_true_ranking(split):
 def test_quick_transformer_presets_learn_from_more_pairs(method):
     data = synthetic_preferences(num_episodes=100, episode_length=20, segment_length=5, num_pairs=2400, seed=1)
     train, test = data.with_pairs(np.arange(2000)), data.with_pairs(np.arange(2000, 2400))
+    from drlhf_algos.methods.presets import BRADLEY_TERRY, DISTRIBUTIONAL
+
     if method == "bradley_terry":
-        model = fit_bradley_terry(train, BradleyTerryConfig.QUICK, seed=0)
+        model = fit_bradley_terry(train, BRADLEY_TERRY["quick"], seed=0)
     else:
-        model = fit_distributional(train, DistributionalConfig.QUICK, seed=0)
+        model = fit_distributional(train, DISTRIBUTIONAL["quick"], seed=0)
     _check_learned(model, train, test)
 
 

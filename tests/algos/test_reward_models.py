@@ -14,10 +14,6 @@ from drlhf_algos.reward import (
     EnsembleConfig,
     MLPConfig,
     TransformerConfig,
-    beta_elbo,
-    beta_kl,
-    bradley_terry_loss,
-    energy_score,
     fit_beta_prior,
     fit_bradley_terry,
     fit_distributional,
@@ -26,6 +22,9 @@ from drlhf_algos.reward import (
     relabel,
     save_model,
 )
+from drlhf_algos.reward.beta_prior import beta_elbo, beta_kl
+from drlhf_algos.reward.bradley_terry import bradley_terry_loss
+from drlhf_algos.reward.distributional import energy_score
 from drlhf_algos.reward.networks import build_network
 from drlhf_algos.reward.relabel import window_layout
 
@@ -196,14 +195,14 @@ def test_relabel_matches_direct_predictions_in_flat_order(data):
     assert draws.shape == (3, data.num_transitions)
 
 
-def test_methods_table_maps_names_to_presets():
-    from drlhf_algos.reward import REWARD_METHODS, reward_config
+def test_fit_reward_model_picks_the_learner_by_config_type():
+    from drlhf_algos.reward import EnsembleConfig, fit_reward_model
+    from drlhf_algos.reward.ensemble import EnsembleRewardModel
+    from drlhf_algos.reward.models import PointRewardModel
 
-    assert reward_config("d_rlhf").prior == "beta" and reward_config("d_rlhf_uniform", "paper").prior == "uniform"
-    assert reward_config("rlhf", "paper").network == TransformerConfig()  # Appendix B.1: PT, d_model 256, 4 heads
-    assert reward_config("e_rlhf").num_members == 5
-    assert set(REWARD_METHODS) == {"rlhf", "rlhf_mlp", "e_rlhf", "d_rlhf", "d_rlhf_uniform"}
-    with pytest.raises(ValueError, match="method"):
-        reward_config("ppo")
-    with pytest.raises(ValueError, match="preset"):
-        reward_config("rlhf", "huge")
+    data = synthetic_preferences(num_episodes=6, episode_length=4, segment_length=2, num_pairs=12, seed=0)
+    member = BradleyTerryConfig(network=MLPConfig(8, 1), steps=2)
+    assert isinstance(fit_reward_model(data, member), PointRewardModel)
+    assert isinstance(fit_reward_model(data, EnsembleConfig(member=member, num_members=2)), EnsembleRewardModel)
+    with pytest.raises(TypeError, match="config: expected BradleyTerryConfig"):
+        fit_reward_model(data, MLPConfig())
