@@ -15,7 +15,7 @@ _API = {
     "build": "risky_envs.datasets.builder",
     "download": "risky_envs.datasets.downloader",
     "load_preference_dataset": "risky_envs.datasets.reader",
-    "PreferenceDataset": "risky_envs.datasets.reader",
+    "LabelledDataset": "risky_envs.datasets.reader",
     "PreferenceTable": "risky_envs.datasets.table",
     "export_uni_rlhf": "risky_envs.datasets.export",
 }

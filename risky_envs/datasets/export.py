@@ -29,7 +29,7 @@ import numpy as np
 
 from risky_envs._atomic import atomic_path
 from risky_envs.datasets.flatten import flatten_steps
-from risky_envs.datasets.reader import PreferenceDataset, load_preference_dataset
+from risky_envs.datasets.reader import LabelledDataset, load_preference_dataset
 
 
 def uni_rlhf_labels(label: np.ndarray) -> np.ndarray:
@@ -37,7 +37,7 @@ def uni_rlhf_labels(label: np.ndarray) -> np.ndarray:
     return np.where(label > 0.5, 0, np.where(label < 0.5, 1, -1)).astype(np.int64)
 
 
-def transitions(data: PreferenceDataset) -> dict[str, np.ndarray]:
+def transitions(data: LabelledDataset) -> dict[str, np.ndarray]:
     """The flat D4RL-style transition arrays of every episode, in contract 4 order."""
     obs_space, act_space = data.dataset.observation_space, data.dataset.action_space
     parts: dict[str, list] = {k: [] for k in ("observations", "next_observations", "actions", "rewards", "costs")}

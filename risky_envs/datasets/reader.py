@@ -2,7 +2,7 @@
 
 ``load_preference_dataset(ID)`` opens the Minari dataset (``minari.load_dataset`` works on it unchanged),
 checks ``preferences.csv`` against ``preference_sha256`` in the metadata, and returns a
-:class:`PreferenceDataset` whose :meth:`~PreferenceDataset.segments` gives both segments of every query as
+:class:`LabelledDataset` whose :meth:`~LabelledDataset.segments` gives both segments of every query as
 padded arrays with a mask, next to the labels. Flat indices follow contract 4: episodes in increasing id,
 steps in order, ``flat(e, t) = sum(len of earlier episodes) + t``.
 """
@@ -21,7 +21,7 @@ from risky_envs.datasets import table
 from risky_envs.datasets.flatten import flatten_steps
 
 
-class SegmentBatch(NamedTuple):
+class QuerySegments(NamedTuple):
     """Both segments of each query, zero-padded to ``length`` where an episode is shorter."""
 
     observations_1: np.ndarray  # (Q, L, obs_dim) flattened observations[t] of segment 1
@@ -35,7 +35,7 @@ class SegmentBatch(NamedTuple):
 
 
 @dataclass(frozen=True)
-class PreferenceDataset:
+class LabelledDataset:
     """A Minari dataset and its preference table."""
 
     dataset: Any  # minari.MinariDataset
@@ -59,7 +59,7 @@ class PreferenceDataset:
         """Flat transition index of (episode id, step) pairs (contract 4)."""
         return self.episode_offsets[np.asarray(episode)] + np.asarray(step)
 
-    def segments(self) -> SegmentBatch:
+    def segments(self) -> QuerySegments:
         """Observations and actions of both segments of every query, joined with label and annotator."""
         obs_space, act_space = self.dataset.observation_space, self.dataset.action_space
         flat_obs = [flatten_steps(obs_space, ep.observations)[:-1] for ep in self.episodes]  # drop o_T
@@ -68,7 +68,7 @@ class PreferenceDataset:
         length = int(t.length.max()) if t.num_queries else 0
         one = _gather(flat_obs, flat_act, t.episode_1, t.start_1, t.length, length)
         two = _gather(flat_obs, flat_act, t.episode_2, t.start_2, t.length, length)
-        return SegmentBatch(*one, *two, t.label, t.annotator)
+        return QuerySegments(*one, *two, t.label, t.annotator)
 
 
 def _gather(flat_obs, flat_act, episodes, starts, lengths, length: int):
@@ -84,7 +84,7 @@ def _gather(flat_obs, flat_act, episodes, starts, lengths, length: int):
     return obs, act, mask
 
 
-def load_preference_dataset(dataset_id: str) -> PreferenceDataset:
+def load_preference_dataset(dataset_id: str) -> LabelledDataset:
     """Open an installed dataset and its verified preference table (raises if the table does not match)."""
     import minari
 
@@ -102,4 +102,4 @@ def load_preference_dataset(dataset_id: str) -> PreferenceDataset:
         prefs.episode_1.max() >= dataset.total_episodes or prefs.episode_2.max() >= dataset.total_episodes
     ):
         raise ValueError(f"{path}: an episode id is >= the dataset's {dataset.total_episodes} episodes")
-    return PreferenceDataset(dataset, prefs, json.loads(metadata["preference_annotators"]))
+    return LabelledDataset(dataset, prefs, json.loads(metadata["preference_annotators"]))

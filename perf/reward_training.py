@@ -4,7 +4,7 @@ Synthetic data, segment length 100 (the paper's length for PointMaze, Swimmer an
 torch thread. The peer run in the same script is the E-RLHF ensemble (5 members) trained as one grouped computation
 against the same 5 members trained one after another in a Python loop; the last line is that speed-up.
 
-Run: ``PYTHONPATH=. python bench/reward_training.py``
+Run: ``PYTHONPATH=. python perf/reward_training.py``
 """
 
 from __future__ import annotations
@@ -14,12 +14,11 @@ import time
 
 import torch
 
+from drlhf_algos.methods.presets import BRADLEY_TERRY, DISTRIBUTIONAL
 from drlhf_algos.preferences.synthetic import synthetic_preferences
 from drlhf_algos.reward import (
-    BetaPriorConfig,
-    BradleyTerryConfig,
-    DistributionalConfig,
     EnsembleConfig,
+    MLPConfig,
     fit_beta_prior,
     fit_bradley_terry,
     fit_distributional,
@@ -45,7 +44,8 @@ def main() -> None:
         f"data: {data.num_transitions} transitions, {data.num_pairs} pairs, segment length 100, "
         f"obs_dim 17, act_dim 8; {STEPS} steps per figure, 1 torch thread (machine shared and loaded)"
     )
-    bt = {"mlp": BradleyTerryConfig.QUICK_MLP, "transformer": BradleyTerryConfig.QUICK}
+    quick = BRADLEY_TERRY["quick"]
+    bt = {"mlp": dataclasses.replace(quick, network=MLPConfig(hidden_dim=64, num_layers=2)), "transformer": quick}
     models, rates = {}, {}
     for name, config in bt.items():
         fit_bradley_terry(data, dataclasses.replace(config, steps=2), seed=0)  # warm-up
@@ -64,17 +64,17 @@ def main() -> None:
             STEPS * config.batch_size,
         )
         print(f"train E-RLHF x5 {name:4s}: {rate:8.1f} segment pairs/s per member")
-    beta = dataclasses.replace(BetaPriorConfig.QUICK, steps=STEPS)
+    beta = dataclasses.replace(DISTRIBUTIONAL["quick"].beta_prior, steps=STEPS)
     rate = _rate(lambda: fit_beta_prior(data, beta, seed=0), STEPS * beta.batch_size)
     print(f"train Beta prior     : {rate:8.1f} segment pairs/s")
-    dist = dataclasses.replace(DistributionalConfig.QUICK, prior="uniform", steps=STEPS, refine_every=STEPS)
+    dist = dataclasses.replace(DISTRIBUTIONAL["quick"], prior="uniform", steps=STEPS, refine_every=STEPS)
     rate = _rate(lambda: models.__setitem__("dist", fit_distributional(data, dist, seed=0)), STEPS * dist.batch_size)
     print(f"train distributional : {rate:8.1f} segments/s (incl. one refinement round over all segments)")
     for name in ("mlp", "transformer", "ens_mlp", "dist"):
         rate = _rate(lambda n=name: relabel(models[n], data), data.num_transitions)
         print(f"relabel {name:13s}: {rate:10.0f} transitions/s")
 
-    member = dataclasses.replace(BradleyTerryConfig.QUICK, steps=STEPS)
+    member = dataclasses.replace(quick, steps=STEPS)
     batched = _rate(lambda: fit_ensemble(data, EnsembleConfig(member=member), seed=0), 1.0)
     looped = _rate(lambda: [fit_bradley_terry(data, member, seed=s) for s in range(5)], 1.0)
     print(f"ensemble x5 transformer: batched {1 / batched:.2f} s, Python loop over members {1 / looped:.2f} s")

@@ -13,7 +13,7 @@ this measures, with one torch thread and the ``paper`` configs:
 It prints hours per run for each of the seven methods, counting each reward model once per (env, seed) as the
 harness's cache does, and the paper matrix's total on this machine with ``--workers`` parallel runs.
 
-    python bench/paper_preset_cost.py [--envs RiskyGridworld-v0 ...] [--workers 2] [--seeds 4]
+    python perf/paper_preset_cost.py [--envs RiskyGridworld-v0 ...] [--workers 2] [--seeds 4]
 """
 
 from __future__ import annotations
@@ -25,10 +25,10 @@ import time
 import numpy as np
 import torch
 
+from drlhf_algos.benchmark.dataset_env import dataset_env
+from drlhf_algos.benchmark.registry import PAPER_METHODS
 from drlhf_algos.benchmark.suite import suite_entry
-from drlhf_algos.methods import PAPER_METHODS
-from drlhf_algos.methods.budgets import BUDGETS, offline_config_for, reward_config_for
-from drlhf_algos.methods.rollouts import OnlineRewardFn, ResettingPolicy, make_env
+from drlhf_algos.methods import OnlineRewardFn, method_config
 from drlhf_algos.offline import MeanRewards, OfflineDataset, learned_policy, make_learner
 from drlhf_algos.preferences import from_minari
 from drlhf_algos.reward import fit_beta_prior, fit_reward_model, relabel
@@ -53,16 +53,22 @@ def _per_step(fit, config) -> float:
     return max(long - short, 0.0) / (LONG - SHORT)
 
 
+def reward_kind(name: str) -> str:
+    """Which reward model a paper method fits (methods with the same one share it through the cache)."""
+    config = method_config(name, "paper").reward
+    return getattr(config, "prior", type(config).__name__)
+
+
 def reward_costs(data):
-    """Seconds of each reward model's paper fit plus relabelling, keyed by reward method, and a (barely trained)
-    distributional model for the acting-cost measurement."""
+    """Seconds of each reward model's paper fit plus relabelling, keyed by :func:`reward_kind`, and a (barely
+    trained) distributional model for the acting-cost measurement."""
     costs = {}
-    config = reward_config_for("rlhf", "paper", {})
-    costs["rlhf"] = _per_step(lambda c: fit_reward_model("rlhf", data, c), config) * config.steps
-    config = reward_config_for("e_rlhf", "paper", {})
-    member = _per_step(lambda c: fit_reward_model("e_rlhf", data, dataclasses.replace(config, member=c)), config.member)
-    costs["e_rlhf"] = member * config.member.steps
-    config = reward_config_for("d_rlhf", "paper", {})
+    config = method_config("RLHF", "paper").reward
+    costs[reward_kind("RLHF")] = _per_step(lambda c: fit_reward_model(data, c), config) * config.steps
+    config = method_config("E-RLHF", "paper").reward
+    member = _per_step(lambda c: fit_reward_model(data, dataclasses.replace(config, member=c)), config.member)
+    costs[reward_kind("E-RLHF")] = member * config.member.steps
+    config = method_config("D-RLHF", "paper").reward
     prior_step = _per_step(lambda c: fit_beta_prior(data, c), config.beta_prior)
     prior = fit_beta_prior(data, dataclasses.replace(config.beta_prior, steps=SHORT))
     no_refine = dataclasses.replace(config, refine_every=10**9)  # refinement only at step 0 in both fits: cancels
@@ -72,21 +78,28 @@ def reward_costs(data):
     rng = np.random.default_rng(0)
     refine = _seconds(lambda: refined_returns(data, alpha, beta, _sampled_returns(model, data), config, rng))
     distributional = (model_step + refine / config.refine_every) * config.steps
-    costs["d_rlhf"] = prior_step * config.beta_prior.steps + distributional
-    costs["d_rlhf_uniform"] = distributional
+    costs[reward_kind("D-RLHF")] = prior_step * config.beta_prior.steps + distributional
+    costs[reward_kind("D-RLHF-Uniform")] = distributional
     relabelling = _seconds(lambda: relabel(model, data))
     return {name: seconds + relabelling for name, seconds in costs.items()}, model
+
+
+def offline_key(name: str) -> tuple[str, str | None]:
+    """(learner, objective) of a paper method's offline config."""
+    config = method_config(name, "paper").offline
+    return type(config).__name__, getattr(config, "objective", None)
 
 
 def offline_costs(data, bounds):
     """Seconds per update of each (learner, objective) the paper methods use, and the learners."""
     dataset = OfflineDataset(data.observations, data.actions, data.next_observations(), data.terminations)
     rewards = MeanRewards(np.zeros(len(dataset), np.float32))
-    batch_size = BUDGETS["paper"].train.batch_size
+    batch_size = method_config("RLHF", "paper").train.batch_size
     rng = np.random.default_rng(0)
     costs, learners = {}, {}
-    for key in sorted({(m.learner, m.objective) for m in PAPER_METHODS.values()}, key=str):
-        learner = make_learner(offline_config_for(*key, "paper", {}), dataset, rewards, **bounds)
+    for key in sorted({offline_key(name) for name in PAPER_METHODS}, key=str):
+        name = next(n for n in PAPER_METHODS if offline_key(n) == key)
+        learner = make_learner(method_config(name, "paper").offline, dataset, rewards, **bounds)
         batches = []
         for _ in range(25):
             indices = dataset.sample_indices(batch_size, rng)
@@ -99,7 +112,7 @@ def offline_costs(data, bounds):
 
 
 def acting_cost(policy, env, steps: int = 300) -> float:
-    """Seconds per env step with ``policy`` acting (episodes restarted as they end), as ``record_paths`` drives it."""
+    """Seconds per env step with ``policy`` acting (episodes restarted as they end), as evaluation drives it."""
     done, start = True, time.perf_counter()
     for _ in range(steps):
         if done:
@@ -123,13 +136,13 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, default=4)
     args = parser.parse_args()
     torch.set_num_threads(1)
-    budget = BUDGETS["paper"]
-    episodes = budget.eval_episodes + budget.curve_points * budget.curve_episodes
+    budget = method_config("RLHF", "paper")
+    episodes = budget.evaluation.episodes + budget.evaluation.curve_points * budget.evaluation.curve_episodes
     matrix = 0.0
     for name in args.envs:
         entry = suite_entry(name)
         data = from_minari(entry.dataset_id)
-        env = make_env(entry.env_id, dict(entry.env_kwargs))
+        env = dataset_env(entry.dataset_id)()
         space = env.action_space
         bounds = {} if data.num_actions is not None else {"action_low": space.low, "action_high": space.high}
         rewards, model = reward_costs(data)
@@ -141,11 +154,10 @@ def main() -> None:
         )
         print("  reward fit (s): " + ", ".join(f"{k} {v:.0f}" for k, v in rewards.items()))
         per_env = 0.0
-        for method_name, method in PAPER_METHODS.items():
-            key = (method.learner, method.objective)
-            if method.objective == "static_cvar":
-                reward_fn = OnlineRewardFn(model, data.num_actions)
-                policy = ResettingPolicy(learned_policy(learners[key], reward_fn=reward_fn), reward_fn)
+        for method_name in PAPER_METHODS:
+            key = offline_key(method_name)
+            if key[1] == "static_cvar":
+                policy = learned_policy(learners[key], reward_fn=OnlineRewardFn(model, data.num_actions))
             else:
                 policy = learned_policy(learners[key])
             step = acting_cost(policy, env)
