@@ -103,3 +103,29 @@ def test_worst_fraction_mean():
     values = np.arange(1.0, 21.0)
     assert worst_fraction_mean(values, 0.1, "low") == 1.5 and worst_fraction_mean(values, 0.1, "high") == 19.5
     assert worst_fraction_mean(np.arange(5.0), 0.1, "low") == 0.0  # at least one episode
+
+
+class GoalEnv(CoinEnv):
+    """CoinEnv that reports ``info["success"]``: an episode succeeds when its last step was good."""
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = super().step(action)
+        return obs, reward, terminated, truncated, {**info, "success": reward > 0}
+
+
+def test_success_is_carried_where_the_env_reports_it_and_on_step_sees_every_observation():
+    seen = {}
+    result = evaluate(
+        Constant(), GoalEnv, n_episodes=20, seed=2, on_step=lambda i, obs, info: seen.setdefault(i, []).append(obs[0])
+    )
+    last_rewards = []
+    for s in result.episode_seeds:
+        env = GoalEnv()
+        env.reset(seed=int(s))
+        last_rewards.append([env.step(0) for _ in range(5)][-1][1])
+    assert result.episode_successes.tolist() == [r > 0 for r in last_rewards]
+    assert result.summary()["success_rate"] == pytest.approx(np.mean(np.array(last_rewards) > 0))
+    assert sorted(seen) == list(range(20)) and all(v == [0, 1, 2, 3, 4, 5] for v in seen.values())
+    assert evaluate(Constant(), CoinEnv, n_episodes=3).episode_successes is None
+    with pytest.raises(ValueError, match="on_step runs in this process"):
+        evaluate(Constant(), CoinEnv, n_episodes=4, n_workers=2, on_step=lambda *a: None)

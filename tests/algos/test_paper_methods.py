@@ -126,5 +126,18 @@ def test_cli_train_shows_run_and_training_progress(minari_root, tmp_path, monkey
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(minari_root))
     argv = ["train", "--dataset", DATASET, "--method", "RLHF", "--preset", "micro", "--results", str(tmp_path)]
     assert main(argv) == 0
-    err = capsys.readouterr().err
-    assert "runs" in err and "offline updates" in err
+    captured = capsys.readouterr()
+    assert "runs" in captured.err and "offline updates" in captured.err
+    (line,) = [x for x in captured.out.splitlines() if x.startswith("policy: ")]
+    assert load_policy(line.split()[1]).predict(np.eye(63, dtype=np.float32)[10])[0] in range(4)
+
+
+def test_risky_envs_is_found_beside_the_interpreter_without_path(monkeypatch):
+    import sys
+    from pathlib import Path
+
+    from drlhf_algos.benchmark.suite import risky_envs_command
+
+    monkeypatch.setenv("PATH", "")
+    beside = Path(sys.executable).parent / "risky-envs"
+    assert risky_envs_command() == (str(beside) if beside.is_file() else None)

@@ -286,3 +286,23 @@ def test_curve_band_is_mean_and_std_over_seeds_at_the_common_updates():
     assert updates.tolist() == [0, 100, 200]
     np.testing.assert_allclose(mean, [1.0, 2.0, 2.0])
     np.testing.assert_allclose(std, [np.std([0, 2, 1]), np.std([1, 3, 2]), 0.0])
+
+
+def test_a_success_column_where_every_run_reports_success(tmp_path):
+    root = tmp_path / "results"
+    for seed, successes in ((0, [True, True, False, False]), (1, [True, True, True, True])):
+        path = _write_run(root, "D-RLHF", seed, [1.0, 1.0, 0.0, 0.0], [0.0] * 4, env_id="risky_envs:RiskyPointMaze-v0")
+        result = json.loads(path.read_text())
+        path.write_text(json.dumps({**result, "format": 2, "episode_successes": successes}))
+    _write_run(root, "RLHF", 0, [1.0] * 4, [0.0] * 4)  # a format-1 run of another table: no success column there
+    tables = build_tables(load_results(root))
+    markdown = format_markdown(tables)
+    assert "### RiskyPointMaze-v0, risky/gridworld-layout1-v0, preset quick" in markdown  # no module prefix
+    assert "| D-RLHF | 2 | 4 | **0.500 ± 0.000** | **0.00 ± 0.00** | **0.00 ± 0.00** | **0.00 ± 0.00** | " in markdown
+    assert "**0.750 ± 0.250** |" in markdown and markdown.count("Success rate") == 1
+    rows = {r["env_id"]: r for r in csv.DictReader(format_csv(tables).splitlines())}
+    assert float(rows["RiskyPointMaze-v0"]["success_rate_mean"]) == 0.75 and rows[GRID]["success_rate_mean"] == ""
+    bad = json.loads(path.read_text())
+    path.write_text(json.dumps({**bad, "episode_successes": [1, 0, 1, 0]}))
+    with pytest.raises(ResultsError, match="field 'episode_successes' must be a list of 4 booleans"):
+        load_results(root)
