@@ -9,6 +9,7 @@ keys and stored in ``result.json``.
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import json
 from collections.abc import Iterable, Mapping
 from typing import Any
@@ -76,7 +77,10 @@ def apply_overrides(config, overrides: Mapping[str, Any], owner: str = "the meth
         try:
             config = _replace(config, path.split("."), value, path)
         except KeyError:
-            raise ValueError(f"unknown override {path!r} for {owner}; valid: {', '.join(leaf_paths(config))}") from None
+            valid = leaf_paths(config)
+            close = difflib.get_close_matches(path, valid, n=1)
+            hint = f" (did you mean {close[0]}?)" if close else ""
+            raise ValueError(f"unknown override {path!r} for {owner}{hint}; valid: {', '.join(valid)}") from None
         except (TypeError, ValueError) as err:  # the config's own checks (__post_init__) or _coerce
             raise ValueError(f"override {path}={value!r} for {owner}: {err}") from None
     return config

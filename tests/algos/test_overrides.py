@@ -29,9 +29,11 @@ def test_a_nested_path_reaches_its_leaf_and_changes_the_key():
 
 
 def test_an_unknown_path_names_the_method_and_its_valid_paths():
-    with pytest.raises(ValueError, match=r"unknown override 'reward.steps' for method 'E-RLHF'; valid: .*"):
+    with pytest.raises(
+        ValueError, match=r"'reward.steps' for method 'E-RLHF' \(did you mean reward.member.steps\?\); valid: .*member"
+    ):
         _spec(**{"reward.steps": 5})
-    with pytest.raises(ValueError, match=r"'trian.n_updates' .*train\.n_updates"):
+    with pytest.raises(ValueError, match=r"'trian.n_updates' for method 'E-RLHF' \(did you mean train.n_updates\?\)"):
         _spec(**{"trian.n_updates": 5})
     with pytest.raises(ValueError, match=r"override train.n_updates: expected int like 40, got 'many'"):
         _spec(**{"train.n_updates": "many"})
