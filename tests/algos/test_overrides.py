@@ -90,3 +90,18 @@ def test_a_valid_override_changes_the_run(tmp_path, monkeypatch):
     assert a["extra"]["curve"]["update"] == [20, 40] and b["extra"]["curve"]["update"] == [10, 20]
     assert b["spec"]["overrides"] == {"train.n_updates": 20} and b["spec"]["config"]["train"]["n_updates"] == 20
     assert a["key"] != b["key"]
+
+
+def test_the_readme_override_example_is_valid_for_its_methods():
+    import re
+    from pathlib import Path
+
+    from drlhf_algos.benchmark.execute import resolve_config
+    from drlhf_algos.cli import build_parser
+
+    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
+    (example,) = re.findall(r"`(drlhf bench --methods [^`]*--override [^`]*)`", readme)
+    args = build_parser().parse_args(example.split()[1:])
+    for method in args.methods:
+        _, config, _ = resolve_config(method, args.preset, parse_overrides(args.override))
+        assert config.train.n_updates == 5000 and config.offline.cvar_alpha == 0.2
