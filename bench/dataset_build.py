@@ -12,8 +12,8 @@ other jobs share the cores); all runs are printed too.
 Goal: collector overhead ``collect / raw - 1`` and ``build / raw - 1`` at most 15%. The last line is the ratio
 ``build / raw`` of CPU times.
 
-    python perf/dataset_build.py --env-id RiskyGridworld-v0 --kwargs '{"layout": 1}' --episodes 100
-    PYTHONPATH=tests/datasets python perf/dataset_build.py --env-id toy_chain:RiskyToyChain-v0  # no real env
+    python bench/dataset_build.py --env-id RiskyGridworld-v0 --kwargs '{"layout": 1}' --episodes 100
+    PYTHONPATH=tests/datasets python bench/dataset_build.py --env-id toy_chain:RiskyToyChain-v0  # no real env
 """
 
 from __future__ import annotations
@@ -67,7 +67,7 @@ def collect_steps(recipe: Recipe) -> int:
 def full_build(recipe: Recipe, repeat: int) -> None:
     with tempfile.TemporaryDirectory() as root:
         os.environ["MINARI_DATASETS_PATH"] = root
-        build(dataclasses.replace(recipe, dataset_id=f"perf/build{repeat}-v0"))
+        build(dataclasses.replace(recipe, dataset_id=f"bench/build{repeat}-v0"))
 
 
 def timed(fn, *args) -> tuple[float, float]:
@@ -87,7 +87,7 @@ def main(argv=None) -> None:
     parser.add_argument("--repeats", type=int, default=5)
     args = parser.parse_args(argv)
     recipe = Recipe(
-        dataset_id="perf/build-v0",
+        dataset_id="bench/build-v0",
         env_id=args.env_id,
         env_kwargs=json.loads(args.kwargs),
         episodes_per_policy=args.episodes,

@@ -5,7 +5,7 @@ Compares ``drlhf_algos.reward.map_log_strengths`` (Eq. 8 with alpha = beta = 1, 
 Newman Eq. 26 loop in strength space (``np.bincount``), both run to max |change of log-strength| < 1e-10.
 Prints times, iterations and ratios; the last line is the speed-up over choix.
 
-Run: ``PYTHONPATH=. python perf/map_solver.py``
+Run: ``PYTHONPATH=. python bench/map_solver.py``
 """
 
 from __future__ import annotations

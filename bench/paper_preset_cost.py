@@ -13,7 +13,7 @@ this measures, with one torch thread and the ``paper`` configs:
 It prints hours per run for each of the seven methods, counting each reward model once per (env, seed) as the
 harness's cache does, and the paper matrix's total on this machine with ``--workers`` parallel runs.
 
-    python perf/paper_preset_cost.py [--envs RiskyGridworld-v0 ...] [--workers 2] [--seeds 4]
+    python bench/paper_preset_cost.py [--envs RiskyGridworld-v0 ...] [--workers 2] [--seeds 4]
 """
 
 from __future__ import annotations

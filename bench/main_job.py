@@ -4,7 +4,7 @@ Runs the main job into a fresh results folder (and a fresh Minari root unless ``
 per-run stage times the methods record. Stage shares are of the summed worker time; the last line is the ratio of
 worker time to wall time (the parallel speed-up of the local backend).
 
-    python perf/main_job.py [--workers 2] [--keep-datasets]
+    python bench/main_job.py [--workers 2] [--keep-datasets]
 """
 
 from __future__ import annotations

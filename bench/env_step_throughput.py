@@ -5,7 +5,7 @@ order inside each pair alternates) so machine load hits both sides alike; the me
 gives the ratio. MuJoCo pairs also get an "all inside" row: the risky circle covers the whole plane, so
 every step pays for the transition noise (random actions never reach the default circle).
 
-    python perf/env_step_throughput.py [--only RiskyAnt-v0 RiskySwimmer-v0] [--steps 2000] [--repeats 7]
+    python bench/env_step_throughput.py [--only RiskyAnt-v0 RiskySwimmer-v0] [--steps 2000] [--repeats 7]
 
 The last line printed is the worst ratio relative to its goal.
 """

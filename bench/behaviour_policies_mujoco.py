@@ -4,7 +4,7 @@ For each env and variant: ``--episodes`` seeded episodes (env seed = policy seed
 success = the episode ended within ``goal_radius`` of the goal. Targets (issue 3): both variants succeed in
 >= 60% of episodes; the risky one spends >= 15% of its steps in the risky region, the risk-averse one <= 2%.
 
-    python perf/behaviour_policies_mujoco.py --episodes 100 [--only RiskySwimmer-v0] [--variants risky]
+    python bench/behaviour_policies_mujoco.py --episodes 100 [--only RiskySwimmer-v0] [--variants risky]
 
 The last line printed is the ratio of the worst variant's success rate to the 60% target.
 """

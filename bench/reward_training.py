@@ -4,7 +4,7 @@ Synthetic data, segment length 100 (the paper's length for PointMaze, Swimmer an
 torch thread. The peer run in the same script is the E-RLHF ensemble (5 members) trained as one grouped computation
 against the same 5 members trained one after another in a Python loop; the last line is that speed-up.
 
-Run: ``PYTHONPATH=. python perf/reward_training.py``
+Run: ``PYTHONPATH=. python bench/reward_training.py``
 """
 
 from __future__ import annotations

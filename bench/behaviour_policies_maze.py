@@ -5,7 +5,7 @@ env seed = episode index, the policy from :func:`risky_envs.policies.make_policy
 terminated at the goal. Targets (issue 3): success >= 60% for both variants; the risky one spends >= 15% of
 its steps in the risky region, the risk-averse one <= 2%.
 
-    python perf/behaviour_policies_maze.py [--episodes 100] [--layouts 1 2 3]
+    python bench/behaviour_policies_maze.py [--episodes 100] [--layouts 1 2 3]
 
 The last line printed is the worst ratio of a figure to its target (>= 1 means every target is met).
 """

@@ -10,7 +10,7 @@ are counted with ``torch.utils.flop_counter`` and compared with 2048x2048 matmul
 for the opt-in ``bf16_matmuls``) measured in the same process. Runs alternate (ours, peer, ours, peer, ...) so
 load changes on a shared machine hit both; medians are printed. The last line is a ratio (fp32 vs fp32).
 
-Run: ``PYTHONPATH=. python perf/offline_update_rate.py [--seconds 6] [--rounds 3] [--batch 256 --width 256
+Run: ``PYTHONPATH=. python bench/offline_update_rate.py [--seconds 6] [--rounds 3] [--batch 256 --width 256
 --quantiles 32]``.
 d3rlpy is measured only if importable (``pip install d3rlpy`` pins gymnasium 1.0; install it into a separate
 directory on PYTHONPATH if your environment must keep a newer gymnasium).
