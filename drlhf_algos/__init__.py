@@ -6,7 +6,6 @@ contract (what a third-party method implements) is :mod:`drlhf_algos.benchmark.a
 """
 
 from drlhf_algos.evaluation import evaluate
-from drlhf_algos.methods import method_config
 from drlhf_algos.offline import learned_policy, load_policy, make_learner, train
 from drlhf_algos.preferences import PreferenceData, from_minari, from_npz, from_uni_rlhf
 from drlhf_algos.reward import fit_reward_model, load_model, map_log_strengths, relabel, save_model
@@ -25,7 +24,6 @@ __all__ = [
     "load_policy",
     "make_learner",
     "map_log_strengths",
-    "method_config",
     "relabel",
     "save_model",
     "train",

@@ -75,3 +75,15 @@ def test_the_graph_sees_relative_lazy_and_from_imports():
 
 def test_drlhf_algos_has_no_import_cycle():
     assert find_cycle(import_graph()) is None
+
+
+def test_importing_the_harness_imports_no_method():
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, drlhf_algos.benchmark, drlhf_algos.cli;"
+        "print([m for m in sys.modules if m.startswith('drlhf_algos.methods')])"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=ROOT)
+    assert out.stdout.strip() == "[]"
