@@ -16,9 +16,9 @@ from drlhf_algos.reward import (
     fit_bradley_terry,
     fit_distributional,
     fit_ensemble,
-    segment_returns,
 )
 from drlhf_algos.reward.distributional import refined_returns
+from drlhf_algos.reward.models import segment_returns
 
 torch.set_num_threads(1)
 MLP = MLPConfig(hidden_dim=64, num_layers=2)
