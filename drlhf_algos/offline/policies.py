@@ -17,10 +17,11 @@ from __future__ import annotations
 
 import os
 from collections.abc import Callable
-from pathlib import Path
 
 import numpy as np
 import torch
+
+from drlhf_algos._atomic import atomic_path
 
 from .networks import network_from_record, network_record
 from .static_cvar import ThresholdScaler, best_initial_threshold, discrete_static_cvar_actions
@@ -55,7 +56,7 @@ class _Policy:
         """Called at each episode start by collectors; stateless policies ignore it."""
 
     def save(self, path: str | os.PathLike) -> None:
-        """Write atomically (temp file + os.replace)."""
+        """Write atomically (a crash leaves the old file or the new one)."""
         record = {
             "format": FORMAT,
             "class": type(self).__name__,
@@ -64,10 +65,8 @@ class _Policy:
                 name: network_record(getattr(self, name)) for name in self._networks if getattr(self, name) is not None
             },
         }
-        path = Path(path)
-        tmp = path.with_name(path.name + ".tmp")
-        torch.save(record, tmp)
-        os.replace(tmp, path)
+        with atomic_path(path) as tmp:
+            torch.save(record, tmp)
 
 
 class ActorPolicy(_Policy):
@@ -144,6 +143,9 @@ class StaticCVaRPolicy(_Policy):
         self.reset()
 
     def reset(self) -> None:
+        """Forget the thresholds (and the episode context of ``reward_fn``, if it has a ``reset``)."""
+        if hasattr(self.reward_fn, "reset"):
+            self.reward_fn.reset()
         self.threshold: np.ndarray | None = None  # (n_envs,) current q
         self._awaiting = None  # (n_envs,) bool: acted, reward not yet seen
         self._last: tuple[np.ndarray, np.ndarray] | None = None
@@ -225,8 +227,11 @@ class StaticCVaRPolicy(_Policy):
             self._update_threshold(np.asarray(self.reward_fn(obs, actions))[pending], np.flatnonzero(pending))
 
 
-def load_policy(path: str | os.PathLike, device: str = "cpu"):
-    """Rebuild a policy saved with ``save`` (``torch.load(weights_only=True)``) on ``device``."""
+def load_policy(path: str | os.PathLike, device: str = "cpu", reward_fn=None):
+    """Rebuild a policy saved with ``save`` (``torch.load(weights_only=True)``) on ``device``.
+
+    ``reward_fn`` (static-CVaR policies only) is not saved with the policy: pass it again to move the threshold by
+    the learned rewards the critic was trained on."""
     record = torch.load(path, weights_only=True, map_location=device)
     if not isinstance(record, dict) or record.get("format") != FORMAT:
         raise ValueError(f"{path} is not a saved drlhf_algos policy ({FORMAT})")
@@ -235,4 +240,8 @@ def load_policy(path: str | os.PathLike, device: str = "cpu"):
     kwargs = dict(record["kwargs"])
     if "threshold_range" in kwargs:
         kwargs["threshold_range"] = tuple(kwargs["threshold_range"])
+    if reward_fn is not None:
+        if record["class"] != StaticCVaRPolicy.__name__:
+            raise ValueError(f"reward_fn: only static-CVaR policies take one, {path} holds a {record['class']}")
+        kwargs["reward_fn"] = reward_fn
     return classes[record["class"]](**networks, **kwargs)
