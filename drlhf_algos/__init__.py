@@ -1,7 +1,8 @@
 """Risk-aware offline RLHF: preference data, reward learning, offline RL, evaluation and benchmark.
 
 This package never imports ``risky_envs``: it consumes any dataset in the documented preference schema.
-The top level exports the pipeline's main entry points; each subpackage documents the rest.
+The top level exports the pipeline's main entry points; each subpackage documents the rest. The benchmark's run
+contract (what a third-party method implements) is :mod:`drlhf_algos.benchmark.api`.
 """
 
 from drlhf_algos.evaluation import evaluate

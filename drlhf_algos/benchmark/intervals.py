@@ -24,7 +24,7 @@ from dataclasses import astuple, dataclass
 
 import numpy as np
 
-from drlhf_algos.benchmark.results import PAPER_METHOD_ORDER
+from drlhf_algos.benchmark.registry import method_order
 from drlhf_algos.stats import (
     Interval,
     cvar_statistic,
@@ -229,9 +229,7 @@ def _aggregate_lines(grouped, references, preset: str) -> list[str]:
 
 
 def _method_order(label: str) -> tuple:
-    method = label.partition(" [")[0]
-    rank = PAPER_METHOD_ORDER.index(method) if method in PAPER_METHOD_ORDER else len(PAPER_METHOD_ORDER)
-    return (rank, label)
+    return (*method_order(label.partition(" [")[0]), label)
 
 
 def format_markdown(grouped, references) -> str:

@@ -21,10 +21,10 @@ from pathlib import Path
 import numpy as np
 
 from risky_envs.datasets import install, table
-from risky_envs.datasets.reader import PreferenceDataset, load_preference_dataset
+from risky_envs.datasets.reader import LabelledDataset, load_preference_dataset
 
 
-def _merged_table(parts: Sequence[PreferenceDataset]) -> tuple[table.PreferenceTable, list]:
+def _merged_table(parts: Sequence[LabelledDataset]) -> tuple[table.PreferenceTable, list]:
     annotators: list = []
     columns: list[list[np.ndarray]] = [[] for _ in table.HEADER]
     offset = 0
@@ -42,7 +42,7 @@ def _merged_table(parts: Sequence[PreferenceDataset]) -> tuple[table.PreferenceT
     return table.PreferenceTable(*(np.concatenate(c) for c in columns)), annotators
 
 
-def _merged_policies(parts: Sequence[PreferenceDataset]) -> list[dict]:
+def _merged_policies(parts: Sequence[LabelledDataset]) -> list[dict]:
     policies, offset = [], 0
     for part in parts:
         for p in json.loads(part.dataset.storage.metadata.get("behaviour_policies", "[]")):

@@ -43,8 +43,9 @@ from pathlib import Path
 
 import numpy as np
 
+from risky_envs._atomic import atomic_path
 from risky_envs.datasets.flatten import flatten_steps
-from risky_envs.datasets.reader import PreferenceDataset, load_preference_dataset
+from risky_envs.datasets.reader import LabelledDataset, load_preference_dataset
 
 FORMATS = ("uni-rlhf", "preference-transformer")
 
@@ -78,7 +79,7 @@ def numpy1_pickle(obj) -> bytes:
     return buffer.getvalue()
 
 
-def transitions(data: PreferenceDataset) -> dict[str, np.ndarray]:
+def transitions(data: LabelledDataset) -> dict[str, np.ndarray]:
     """The flat D4RL-style transition arrays of every episode, in contract 4 order."""
     obs_space, act_space = data.dataset.observation_space, data.dataset.action_space
     parts: dict[str, list] = {k: [] for k in ("observations", "next_observations", "actions", "rewards", "costs")}
@@ -95,7 +96,7 @@ def transitions(data: PreferenceDataset) -> dict[str, np.ndarray]:
     return {k: np.concatenate(v) for k, v in parts.items()}
 
 
-def _queries(dataset_id: str, data: PreferenceDataset) -> tuple[int, dict[str, np.ndarray], int]:
+def _queries(dataset_id: str, data: LabelledDataset) -> tuple[int, dict[str, np.ndarray], int]:
     """Segment length, the exported labels and flat starts, and how many queries were left out."""
     t = data.table
     lengths = set(t.length.tolist())
@@ -138,9 +139,8 @@ def export(dataset_id: str, out_dir: str | os.PathLike, format: str = "uni-rlhf"
     out.mkdir(parents=True, exist_ok=True)
     folder = _write_folder(out / folder_name, {file: numpy1_pickle(arrays[key]) for file, key in files.items()})
     npz = out / f"{name}_transitions.npz"
-    tmp = npz.with_name(f".{npz.stem}.{os.getpid()}.tmp.npz")
-    np.savez(tmp, **transitions(data))
-    os.replace(tmp, npz)
+    with atomic_path(npz) as tmp, open(tmp, "xb") as f:
+        np.savez(f, **transitions(data))
     paths = [str(folder / n) for n in files] + [str(npz)]
     return {"folder": str(folder), "queries": q, "dropped": dropped, "files": paths}
 

@@ -7,9 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from drlhf_algos.benchmark import RunSpec
+from drlhf_algos.benchmark.api import RunOutcome, RunSpec
 from drlhf_algos.benchmark.backends import _finished_line, describe_run, run_ray
-from drlhf_algos.benchmark.execute import RunOutcome
 
 HERE = Path(__file__).resolve().parent
 

@@ -11,8 +11,9 @@ import numpy as np
 import pytest
 
 from drlhf_algos.benchmark.figures import draw_figures
-from drlhf_algos.benchmark.report import build_tables, format_csv, format_markdown, main
+from drlhf_algos.benchmark.report import build_tables, format_csv, format_markdown
 from drlhf_algos.benchmark.results import ResultsError, load_results
+from drlhf_algos.cli import main as drlhf
 
 GRID = "RiskyGridworld-v0"
 
@@ -138,7 +139,7 @@ def test_csv_is_one_plain_row_per_method_with_flags(results):
 
 def test_cli_writes_markdown_csv_and_prints_the_table(results, tmp_path, capsys):
     out = tmp_path / "report"
-    assert main([str(results), "--out", str(out), "--no-figures"]) == 0
+    assert drlhf(["report", str(results), "--out", str(out), "--no-figures"]) == 0
     printed = capsys.readouterr().out
     assert (out / "results.md").read_text() in printed
     assert (out / "results.csv").read_text().startswith("env_id,env_kwargs,dataset_id,preset,method,n_seeds")
@@ -179,7 +180,7 @@ def test_empty_folder_unreadable_json_and_duplicates_give_clear_errors(tmp_path,
     _write_run(tmp_path / "p", "RLHF", 0, [1.0], [0.0], preset="micro")
     with pytest.raises(ResultsError, match=r"no runs of preset 'quick' .* presets \['micro'\]"):
         load_results(tmp_path / "p", preset="quick")
-    assert main([str(tmp_path / "missing")]) == 2
+    assert drlhf(["report", str(tmp_path / "missing")]) == 2
     assert "does not exist" in capsys.readouterr().err
     first = _write_run(tmp_path / "a", "RLHF", 0, [1.0], [0.0])
     second = _write_run(tmp_path / "b", "RLHF", 0, [1.0], [0.0])
@@ -259,7 +260,7 @@ def test_runs_without_extras_draw_nothing_and_bad_extras_name_the_field(tmp_path
 def test_a_failed_write_keeps_the_old_file_and_leaves_no_temporary(tmp_path, monkeypatch):
     import os
 
-    from drlhf_algos.benchmark.report import write_text_atomic
+    from drlhf_algos._atomic import write_text_atomic
 
     target = tmp_path / "results.md"
     write_text_atomic(target, "old\n")
@@ -289,3 +290,23 @@ def test_curve_band_is_the_mean_and_a_bootstrap_band_over_seeds_at_the_common_up
     assert (low >= [0.0, 1.0, 2.0]).all() and (high <= [2.0, 3.0, 2.0]).all()
     np.testing.assert_allclose(high[:2] - low[:2], (high - low)[0])
     assert low[2] == high[2] == 2.0 and low[0] < 1.0 < high[0]
+
+
+def test_a_success_column_where_every_run_reports_success(tmp_path):
+    root = tmp_path / "results"
+    for seed, successes in ((0, [True, True, False, False]), (1, [True, True, True, True])):
+        path = _write_run(root, "D-RLHF", seed, [1.0, 1.0, 0.0, 0.0], [0.0] * 4, env_id="risky_envs:RiskyPointMaze-v0")
+        result = json.loads(path.read_text())
+        path.write_text(json.dumps({**result, "format": 2, "episode_successes": successes}))
+    _write_run(root, "RLHF", 0, [1.0] * 4, [0.0] * 4)  # a format-1 run of another table: no success column there
+    tables = build_tables(load_results(root))
+    markdown = format_markdown(tables)
+    assert "### RiskyPointMaze-v0, risky/gridworld-layout1-v0, preset quick" in markdown  # no module prefix
+    assert "| D-RLHF | 2 | 4 | **0.500 ± 0.000** | **0.00 ± 0.00** | **0.00 ± 0.00** | **0.00 ± 0.00** | " in markdown
+    assert "**0.750 ± 0.250** |" in markdown and markdown.count("Success rate") == 1
+    rows = {r["env_id"]: r for r in csv.DictReader(format_csv(tables).splitlines())}
+    assert float(rows["RiskyPointMaze-v0"]["success_rate_mean"]) == 0.75 and rows[GRID]["success_rate_mean"] == ""
+    bad = json.loads(path.read_text())
+    path.write_text(json.dumps({**bad, "episode_successes": [1, 0, 1, 0]}))
+    with pytest.raises(ResultsError, match="field 'episode_successes' must be a list of 4 booleans"):
+        load_results(root)
