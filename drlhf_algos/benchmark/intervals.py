@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import csv
 import io
-import math
 from dataclasses import astuple, dataclass
 
 import numpy as np
@@ -74,11 +73,15 @@ def dataset_reference(dataset_id: str) -> Reference | None:
     return Reference(*(float(metadata[k]) for k in keys))
 
 
-def cell_intervals(runs) -> dict[str, Interval]:
-    """Metric name -> estimate and 95% interval over the runs (seeds) of one table row."""
+def cell_intervals(runs, success: bool = False) -> dict[str, Interval]:
+    """Metric name -> estimate and 95% interval over the runs (seeds) of one table row; ``success_rate`` too if
+    ``success`` (every run has ``episode_successes``)."""
+    cells = dict(CELLS, success_rate=("episode_successes", mean_statistic)) if success else CELLS
     return {
-        name: seed_episode_interval([getattr(r, field) for r in runs], statistic, reps=REPS, seed=SEED)
-        for name, (field, statistic) in CELLS.items()
+        name: seed_episode_interval(
+            [np.asarray(getattr(r, field), dtype=float) for r in runs], statistic, reps=REPS, seed=SEED
+        )
+        for name, (field, statistic) in cells.items()
     }
 
 
@@ -144,14 +147,6 @@ def improvement_matrix(grouped, preset: str, what: str) -> dict[tuple[str, str],
     return matrix
 
 
-TITLES = {
-    "reward_mean": "Reward mean",
-    "reward_cvar_0.1": "Reward CVaR_0.1",
-    "violations_mean": "Violations mean",
-    "violations_cvar_0.1": "Violations CVaR_0.1",
-    "score_mean": "Normalised score",
-    "cost_mean": "Normalised cost",
-}
 NOTE = (
     f"Cells: estimate [95% CI]. Estimate: mean over seeds of each run's figure over its evaluation episodes. CI: "
     f"two-level bootstrap, seeds resampled and then each drawn seed's episodes ({REPS} replicates, seed {SEED}; "
@@ -162,12 +157,6 @@ NOTE = (
 )
 
 
-def _decimals(values: list[float]) -> int:
-    """Three significant digits on the largest value, between 1 and 3 decimals (as the results table)."""
-    largest = max((abs(v) for v in values), default=0.0)
-    return 2 if largest == 0 else min(3, max(1, 2 - math.floor(math.log10(largest))))
-
-
 def _fmt(interval: Interval | None, d: int) -> str:
     return "-" if interval is None else f"{interval.estimate:.{d}f} [{interval.low:.{d}f}, {interval.high:.{d}f}]"
 
@@ -175,27 +164,6 @@ def _fmt(interval: Interval | None, d: int) -> str:
 def _table(header: list[str], rows: list[list[str]]) -> list[str]:
     lines = ["| " + " | ".join(header) + " |", "|" + "|".join(["---"] + ["---:"] * (len(header) - 1)) + "|"]
     return lines + ["| " + " | ".join(r) + " |" for r in rows]
-
-
-def row_cells(grouped, references) -> dict:
-    """Table key -> method -> metric -> Interval (or None): the four cells and the two normalised ones."""
-    out = {}
-    for key, rows in grouped.items():
-        out[key] = {}
-        for label, runs in rows.items():
-            cells = cell_intervals(runs)
-            out[key][label] = {**cells, **normalised_cells(cells, references.get(key.dataset_id))}
-    return out
-
-
-def _cell_lines(key, cells: dict, grouped) -> list[str]:
-    names = list(TITLES)
-    decimals = {n: _decimals([c[n].estimate for c in cells.values() if c[n] is not None]) for n in names}
-    rows = [
-        [label, str(len(grouped[key][label])), *(_fmt(c[n], decimals[n]) for n in names)] for label, c in cells.items()
-    ]
-    header = ["Method", "Seeds", *TITLES.values()]
-    return ["", f"### {key.title()}: 95% confidence intervals", "", *_table(header, rows)]
 
 
 def _aggregate_lines(grouped, references, preset: str) -> list[str]:
@@ -233,40 +201,30 @@ def _method_order(label: str) -> tuple:
 
 
 def format_markdown(grouped, references) -> str:
-    """The interval tables (one per results table) and the across-env aggregates (one section per preset)."""
-    cells = row_cells(grouped, references)
-    lines = [NOTE]
-    for key in grouped:
-        lines += _cell_lines(key, cells[key], grouped)
+    """The across-env aggregates, one section per preset."""
+    lines = []
     for preset in sorted({key.preset for key in grouped}):
         lines += _aggregate_lines(grouped, references, preset)
-    return "\n".join(lines).rstrip("\n") + "\n"
+    return "\n".join(lines).lstrip("\n").rstrip("\n") + "\n"
 
 
-CSV_COLUMNS = ("preset", "env_id", "env_kwargs", "dataset_id", "statistic", "method", "versus", "n_seeds")
-CSV_COLUMNS += ("estimate", "ci_low", "ci_high")
+CSV_COLUMNS = ("preset", "statistic", "method", "versus", "envs", "runs", "estimate", "ci_low", "ci_high")
 
 
 def format_csv(grouped, references) -> str:
-    """Long format: one row per cell statistic (``reward_mean`` ... ``cost_mean``), per IQM and per method pair."""
+    """Long format: one row per method's IQM (``iqm_score``, ``iqm_cost``) and per ordered method pair
+    (``improvement_reward``, ``improvement_violations``: P(method beats versus))."""
     out = io.StringIO()
     writer = csv.writer(out, lineterminator="\n")
     writer.writerow(CSV_COLUMNS)
-    for key, rows in row_cells(grouped, references).items():
-        for label, cells in rows.items():
-            for name, interval in cells.items():
-                if interval is not None:
-                    head = [key.preset, key.env_id, key.env_kwargs, key.dataset_id, name, label, ""]
-                    writer.writerow([*head, len(grouped[key][label]), *map(repr, astuple(interval))])
     for preset in sorted({key.preset for key in grouped}):
-        for label, _, runs, score, cost in iqm_table(grouped, references, preset):
+        for label, envs, runs, score, cost in iqm_table(grouped, references, preset):
             for name, interval in (("iqm_score", score), ("iqm_cost", cost)):
-                writer.writerow([preset, "", "", "", name, label, "", runs, *map(repr, astuple(interval))])
+                writer.writerow([preset, name, label, "", envs, runs, *map(repr, astuple(interval))])
         for what in ("reward", "violations"):
             for (x, y), interval in improvement_matrix(grouped, preset, what).items():
                 if interval is not None:
-                    row = [preset, "", "", "", f"improvement_{what}", x, y, "", *map(repr, astuple(interval))]
-                    writer.writerow(row)
+                    writer.writerow([preset, f"improvement_{what}", x, y, "", "", *map(repr, astuple(interval))])
     return out.getvalue()
 
 

@@ -3,8 +3,8 @@
 Per run, over its evaluation episodes: the mean and the CVaR_0.1 of the episodic reward and of the violations,
 CVaR_0.1 being the mean of the worst ``ceil(0.1 n)`` episodes (lowest rewards, highest violations;
 :func:`drlhf_algos.evaluation.worst_fraction_mean`). Per table row (one method on one env, dataset and preset):
-``mean ± std`` of those per-run figures over the row's seeds. The std is the population std (``ddof=0``, numpy's
-default), so a single seed shows ``± 0``; pandas' ``.std()`` would give the sample std (``ddof=1``) instead. The
+the mean of those per-run figures over the row's seeds and its 95% interval, ``mean [low, high]``; the CSV also
+holds the population std over seeds (``ddof=0``, numpy's default; pandas' ``.std()`` gives ``ddof=1``). The
 best mean per column is marked (highest reward, lowest violations, highest success; ties all marked): bold in
 Markdown, a ``<metric>_best`` column in CSV. A success-rate column appears where every run of a table reports
 per-episode success (envs with ``info["success"]``). Below each table: the mean wall time per run and, where
@@ -13,13 +13,13 @@ methods report them (``extra["stage_seconds"]``), the mean seconds of each stage
 reward config); the runs that share it load it from the results folder's cache in about a second, so this column
 depends on which runs a results folder already holds.
 
-Below the tables, :mod:`.intervals` adds a 95% confidence interval for every cell (two-level bootstrap: seeds, then
-episodes within seeds), normalised score and cost columns (from the datasets' reference scores, where installed),
-and IQM and probability-of-improvement tables across envs.
+Every cell also carries a 95% confidence interval (two-level bootstrap: seeds, then episodes within seeds; see
+:mod:`.intervals`); where the table's dataset is installed with reference scores, normalised score and cost columns
+follow; below the tables, IQM and probability-of-improvement tables across envs (one section per preset).
 
 Outputs, written atomically into ``--out`` (default: the results folder): ``results.md``, ``results.csv`` (one row
-per table row, a plain CSV), ``intervals.csv`` (the intervals, long format) and, unless ``--no-figures``, PNGs under
-``figures/`` (:mod:`.figures`). The Markdown is also printed.
+per table row, a plain CSV), ``aggregates.csv`` (IQM and probability of improvement, long format) and, unless
+``--no-figures``, PNGs under ``figures/`` (:mod:`.figures`). The Markdown is also printed.
 """
 
 from __future__ import annotations
@@ -87,6 +87,10 @@ def run_metrics(record: RunRecord) -> dict[str, float]:
     return out
 
 
+NORMALISED = (Metric("score_mean", "Normalised score", True), Metric("cost_mean", "Normalised cost", False))
+"""Shown where the table's dataset is installed with reference scores (:mod:`.intervals`)."""
+
+
 @dataclass(frozen=True)
 class Summary:
     """One cell: a per-run figure over seeds."""
@@ -94,6 +98,9 @@ class Summary:
     mean: float
     std: float
     """Population std over seeds (ddof=0)."""
+    low: float
+    high: float
+    """95% confidence interval of ``mean``: two-level bootstrap, seeds then episodes (:mod:`.intervals`)."""
 
 
 @dataclass(frozen=True)
@@ -138,8 +145,22 @@ def _stage_order(name: str) -> tuple:
     return (STAGES.index(name), "") if name in STAGES else (len(STAGES), name)
 
 
-def _summarise(values: list[float]) -> Summary:
-    return Summary(float(np.mean(values)), float(np.std(values)))
+def _row_cells(runs: list[RunRecord], metrics: tuple[Metric, ...], reference) -> dict[str, Summary]:
+    """Mean, std over seeds and 95% interval of every metric of one row (normalised ones where ``reference``)."""
+    from drlhf_algos.benchmark import intervals
+
+    per_run = [run_metrics(r) for r in runs]
+    found = intervals.cell_intervals(runs, success="success_rate" in (m.name for m in metrics))
+    if reference is not None:
+        found.update(intervals.normalised_cells(found, reference))
+        for run in per_run:
+            run["score_mean"] = float(reference.score(run["reward_mean"]))
+            run["cost_mean"] = float(reference.cost(run["violations_mean"]))
+    cells = {}
+    for m in metrics:
+        values = [p[m.name] for p in per_run]
+        cells[m.name] = Summary(float(np.mean(values)), float(np.std(values)), found[m.name].low, found[m.name].high)
+    return cells
 
 
 def _best_metrics(cells: list[dict[str, Summary]], metrics: tuple[Metric, ...]) -> list[frozenset[str]]:
@@ -153,16 +174,16 @@ def _best_metrics(cells: list[dict[str, Summary]], metrics: tuple[Metric, ...]) 
     return [frozenset(b) for b in best]
 
 
-def build_tables(records: list[RunRecord]) -> list[Table]:
-    """One table per (env, env kwargs, dataset, preset); rows in the paper's method order."""
+def build_tables(records: list[RunRecord], references: dict | None = None) -> list[Table]:
+    """One table per (env, env kwargs, dataset, preset); rows in the paper's method order. ``references``: dataset
+    id -> :class:`~drlhf_algos.benchmark.intervals.Reference` (or None), for the normalised columns."""
     tables = []
     for key, rows in group_runs(records).items():
         every_run = [r for runs in rows.values() for r in runs]
+        reference = (references or {}).get(key.dataset_id)
         metrics = METRICS + ((SUCCESS,) if all(r.episode_successes is not None for r in every_run) else ())
-        cells = []
-        for runs in rows.values():
-            per_run = [run_metrics(r) for r in runs]
-            cells.append({m.name: _summarise([p[m.name] for p in per_run]) for m in metrics})
+        metrics += NORMALISED if reference is not None else ()
+        cells = [_row_cells(runs, metrics, reference) for runs in rows.values()]
         best = _best_metrics(cells, metrics)
         table_rows = tuple(
             TableRow(
@@ -202,7 +223,7 @@ def _results_rows(table: Table) -> list[list[str]]:
         cells = [row.method, str(len(row.seeds)), _span(row.episodes)]
         for m in table.metrics:
             s, d = row.cells[m.name], decimals[m.name]
-            text = f"{s.mean:.{d}f} ± {s.std:.{d}f}"
+            text = f"{s.mean:.{d}f} [{s.low:.{d}f}, {s.high:.{d}f}]"
             cells.append(f"**{text}**" if m.name in row.best else text)
         rows.append(cells)
     return rows
@@ -228,9 +249,13 @@ def _timing_lines(table: Table) -> list[str]:
 
 def format_markdown(tables: list[Table]) -> str:
     """Per table: the paper's results table (best per column in bold), then the wall times per run."""
+    from drlhf_algos.benchmark.intervals import NOTE
+
     lines = [
-        "Mean ± std over seeds (population std, ddof=0) of each run's mean and CVaR_0.1 over its evaluation "
-        "episodes; best per column in bold (highest reward, lowest violations).",
+        "Mean over seeds of each run's mean and CVaR_0.1 over its evaluation episodes, [95% confidence interval]; "
+        "best mean per column in bold (highest reward and score, lowest violations and cost, highest success).",
+        "",
+        NOTE,
     ]
     for table in tables:
         header = ["Method", "Seeds", "Episodes/run", *(m.title for m in table.metrics)]
@@ -241,6 +266,7 @@ def format_markdown(tables: list[Table]) -> str:
     return "\n".join(lines) + "\n"
 
 
+CELL_PARTS = ("mean", "std", "ci_low", "ci_high", "best")
 BASE_CSV_COLUMNS = (
     "env_id",
     "env_kwargs",
@@ -250,7 +276,7 @@ BASE_CSV_COLUMNS = (
     "n_seeds",
     "seeds",
     "episodes_per_run_min",
-    *(f"{m.name}_{part}" for m in (*METRICS, SUCCESS) for part in ("mean", "std", "best")),
+    *(f"{m.name}_{part}" for m in (*METRICS, SUCCESS, *NORMALISED) for part in CELL_PARTS),
     "wall_time_s_mean",
 )
 """The CSV's columns, followed by ``<stage>_s_mean`` for each stage any run reports (empty where a row has none)."""
@@ -266,9 +292,10 @@ def format_csv(tables: list[Table]) -> str:
         key = table.key
         for row in table.rows:
             metrics = []
-            for m in (*METRICS, SUCCESS):
+            for m in (*METRICS, SUCCESS, *NORMALISED):
                 s = row.cells.get(m.name)
-                metrics += ["", "", ""] if s is None else [repr(s.mean), repr(s.std), str(m.name in row.best)]
+                parts = [repr(s.mean), repr(s.std), repr(s.low), repr(s.high), str(m.name in row.best)] if s else []
+                metrics += parts or [""] * 5
             head = [key.env_id, key.env_kwargs, key.dataset_id, key.preset, row.method, len(row.seeds)]
             times = [
                 repr(row.wall_time_s),
@@ -276,17 +303,6 @@ def format_csv(tables: list[Table]) -> str:
             ]
             writer.writerow([*head, " ".join(map(str, row.seeds)), min(row.episodes), *metrics, *times])
     return out.getvalue()
-
-
-def uncertainty_sections(records: list[RunRecord]) -> tuple[str, str]:
-    """Markdown and CSV of :mod:`.intervals`: 95% intervals for every cell, normalised score and cost, and IQM and
-    probability of improvement across envs (reference scores from the installed datasets' metadata)."""
-    from drlhf_algos.benchmark import intervals
-
-    grouped = group_runs(records)
-    references = intervals.references_for(grouped)
-    heading = "## Confidence intervals, normalised scores and costs, IQM and probability of improvement\n\n"
-    return heading + intervals.format_markdown(grouped, references), intervals.format_csv(grouped, references)
 
 
 def add_report_arguments(parser: argparse.ArgumentParser) -> None:
@@ -302,15 +318,18 @@ def add_report_arguments(parser: argparse.ArgumentParser) -> None:
 def run_report(args: argparse.Namespace) -> int:
     """Write the tables (and figures), print the Markdown; 0 on success, 2 with a message on bad results."""
     try:
+        from drlhf_algos.benchmark import intervals
+
         records = load_results(args.results, preset=args.preset)
-        tables = build_tables(records)
+        grouped = group_runs(records)
+        references = intervals.references_for(grouped)
+        tables = build_tables(records, references)
         out = Path(args.out if args.out is not None else args.results)
-        uncertainty_md, uncertainty_csv = uncertainty_sections(records)
-        markdown = format_markdown(tables) + "\n" + uncertainty_md
+        markdown = format_markdown(tables) + "\n" + intervals.format_markdown(grouped, references)
         write_text_atomic(out / "results.md", markdown)
         write_text_atomic(out / "results.csv", format_csv(tables))
-        write_text_atomic(out / "intervals.csv", uncertainty_csv)
-        written = [out / "results.md", out / "results.csv", out / "intervals.csv"]
+        write_text_atomic(out / "aggregates.csv", intervals.format_csv(grouped, references))
+        written = [out / "results.md", out / "results.csv", out / "aggregates.csv"]
         if not args.no_figures:
             from drlhf_algos.benchmark.figures import draw_figures  # matplotlib only when drawing
 

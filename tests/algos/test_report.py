@@ -10,10 +10,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from drlhf_algos.benchmark import intervals
 from drlhf_algos.benchmark.figures import draw_figures
 from drlhf_algos.benchmark.report import build_tables, format_csv, format_markdown
 from drlhf_algos.benchmark.results import ResultsError, load_results
 from drlhf_algos.cli import main as drlhf
+from drlhf_algos.stats import seed_episode_interval
 
 GRID = "RiskyGridworld-v0"
 
@@ -106,14 +108,34 @@ def test_table_values_order_and_best_marks(results):
     assert rows["CQL-HF"].best == frozenset() and rows["Aardvark"].best == frozenset()
 
 
-def test_markdown_shows_mean_std_seeds_and_bold_best(results):
-    markdown = format_markdown(build_tables(load_results(results, preset="quick")))
-    lines = markdown.splitlines()
+def _cell_text(summary, d: int) -> str:
+    return f"{summary.mean:.{d}f} [{summary.low:.{d}f}, {summary.high:.{d}f}]"
+
+
+def test_cells_carry_the_two_level_bootstrap_interval(results):
+    rows = {r.method: r for r in build_tables(load_results(results, preset="quick"))[0].rows}
+    for row in rows.values():
+        assert all(c.low <= c.mean <= c.high for c in row.cells.values())
+    cql = rows["CQL-HF"].cells["reward_mean"]  # one seed, constant episodes: a point
+    assert (cql.low, cql.mean, cql.high) == (0.5, 0.5, 0.5)
+    rlhf = rows["RLHF"].cells["violations_mean"]  # seeds 2.6 and 4.0, plus episode resampling within each
+    expected = seed_episode_interval([RUNS["RLHF", 0][1], RUNS["RLHF", 1][1]], reps=intervals.REPS, seed=intervals.SEED)
+    assert (rlhf.low, rlhf.high) == (expected.low, expected.high) and 2.0 <= rlhf.low < 2.6 and rlhf.high > 4.0
+
+
+def test_markdown_shows_mean_interval_seeds_and_bold_best(results):
+    table = build_tables(load_results(results, preset="quick"))[0]
+    rows = {r.method: r for r in table.rows}
+    lines = format_markdown([table]).splitlines()
     assert "### RiskyGridworld-v0, risky/gridworld-layout1-v0, preset quick" in lines
-    assert "| RLHF | 2 | 20 | **0.963 ± 0.037** | 0.625 ± 0.375 | 3.30 ± 0.70 | 6.00 ± 2.00 |" in lines
-    assert "| D-RLHF | 2 | 20 | 0.806 ± 0.056 | **0.750 ± 0.000** | **0.05 ± 0.05** | **0.50 ± 0.50** |" in lines
-    assert "| CQL-HF | 1 | 20 | 0.500 ± 0.000 | 0.500 ± 0.000 | 1.00 ± 0.00 | 1.00 ± 0.00 |" in lines
-    assert "ddof=0" in lines[0]
+    rlhf = [_cell_text(rows["RLHF"].cells[m], d) for m, d in zip(METRIC_NAMES, (3, 3, 2, 2), strict=True)]
+    assert f"| RLHF | 2 | 20 | **{rlhf[0]}** | {rlhf[1]} | {rlhf[2]} | {rlhf[3]} |" in lines
+    assert rlhf[0].startswith("0.963 [") and rlhf[2].startswith("3.30 [")
+    assert (
+        "| CQL-HF | 1 | 20 | 0.500 [0.500, 0.500] | 0.500 [0.500, 0.500] | 1.00 [1.00, 1.00] | 1.00 [1.00, 1.00] |"
+        in lines
+    )
+    assert "95% confidence interval" in lines[0] and "two-level bootstrap" in lines[2]
     assert "| Method | Wall time/run (s) | reward_model (s) | offline_rl (s) | evaluation (s) | export (s) |" in lines
     assert "| RLHF | 2.0 | 1.5 | 4.0 | 1.0 | 7.0 |" in lines and "| D-RLHF | 2.0 | - | - | - | - |" in lines
 
@@ -144,7 +166,7 @@ def test_cli_writes_markdown_csv_and_prints_the_table(results, tmp_path, capsys)
     assert (out / "results.md").read_text() in printed
     assert (out / "results.csv").read_text().startswith("env_id,env_kwargs,dataset_id,preset,method,n_seeds")
     assert not (out / "figures").exists()
-    assert sorted(p.name for p in out.iterdir()) == ["intervals.csv", "results.csv", "results.md"]  # no temporaries
+    assert sorted(p.name for p in out.iterdir()) == ["aggregates.csv", "results.csv", "results.md"]  # no temporaries
 
 
 def _break(path: Path, edit) -> None:
@@ -302,8 +324,10 @@ def test_a_success_column_where_every_run_reports_success(tmp_path):
     tables = build_tables(load_results(root))
     markdown = format_markdown(tables)
     assert "### RiskyPointMaze-v0, risky/gridworld-layout1-v0, preset quick" in markdown  # no module prefix
-    assert "| D-RLHF | 2 | 4 | **0.500 ± 0.000** | **0.00 ± 0.00** | **0.00 ± 0.00** | **0.00 ± 0.00** | " in markdown
-    assert "**0.750 ± 0.250** |" in markdown and markdown.count("Success rate") == 1
+    assert "| D-RLHF | 2 | 4 | **0.500 [0.000, 1.000]** | **0.00 [0.00, 1.00]** | **0.00 [0.00, 0.00]** |" in markdown
+    success = {r.method: r for t in tables for r in t.rows}["D-RLHF"].cells["success_rate"]
+    assert f"**{_cell_text(success, 3)}** |" in markdown and markdown.count("Success rate") == 1
+    assert success.mean == 0.75 and success.low < 0.75 <= success.high == 1.0
     rows = {r["env_id"]: r for r in csv.DictReader(format_csv(tables).splitlines())}
     assert float(rows["RiskyPointMaze-v0"]["success_rate_mean"]) == 0.75 and rows[GRID]["success_rate_mean"] == ""
     bad = json.loads(path.read_text())

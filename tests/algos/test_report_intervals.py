@@ -43,18 +43,39 @@ GROUPED = {
 REFERENCES = {"toy/a-v0": Reference(0.0, 4.0, 2.0), "toy/b-v0": Reference(0.0, 10.0, 0.0)}
 
 
-def test_cells_are_the_report_figures_with_intervals_and_normalised_columns():
-    cells = intervals.row_cells(GROUPED, REFERENCES)[_key("toy/a-v0")]
-    a, b = cells["A"], cells["B"]
-    assert a["reward_mean"].estimate == pytest.approx(3.0) and a["violations_mean"].estimate == pytest.approx(0.5)
-    assert b["reward_mean"].estimate == pytest.approx((1.0 + 0.9) / 2)
+def test_cells_with_intervals_and_normalised_columns():
+    cells = intervals.cell_intervals(GROUPED[_key("toy/a-v0")]["A"])
+    assert cells["reward_mean"].estimate == pytest.approx(3.0) and cells["violations_mean"].estimate == 0.5
+    assert cells["reward_mean"].low == 2.0 and cells["reward_mean"].high == 4.0  # constant seeds: their range
+    b = intervals.cell_intervals(GROUPED[_key("toy/a-v0")]["B"])
     assert b["reward_cvar_0.1"].estimate == pytest.approx((1.0 + 0.0) / 2)  # worst 1 of 10 episodes per seed
-    assert a["reward_mean"].low == 2.0 and a["reward_mean"].high == 4.0  # constant seeds: the range of seed means
     # ref_min 0, ref_max 4: score = R / 4; threshold 2: cost = C / 2. Affine, so the interval maps too.
-    assert (a["score_mean"].estimate, a["score_mean"].low, a["score_mean"].high) == (0.75, 0.5, 1.0)
-    assert a["cost_mean"].estimate == pytest.approx(0.25)
-    none = intervals.row_cells(GROUPED, {})[_key("toy/a-v0")]["A"]
-    assert none["score_mean"] is None and none["cost_mean"] is None
+    normalised = intervals.normalised_cells(cells, REFERENCES["toy/a-v0"])
+    score = normalised["score_mean"]
+    assert (score.estimate, score.low, score.high) == (0.75, 0.5, 1.0)
+    assert normalised["cost_mean"].estimate == pytest.approx(0.25)
+    assert intervals.normalised_cells(cells, None) == {"score_mean": None, "cost_mean": None}
+
+
+def test_report_table_gets_normalised_columns_where_the_dataset_has_references(tmp_path):
+    from test_report import _write_run
+
+    from drlhf_algos.benchmark.report import build_tables, format_csv, format_markdown
+    from drlhf_algos.benchmark.results import load_results
+
+    _write_run(tmp_path, "RLHF", 0, [2.0, 4.0], [0.0, 2.0])
+    _write_run(tmp_path, "RLHF", 1, [4.0, 4.0], [2.0, 2.0])
+    records = load_results(tmp_path)
+    plain = build_tables(records)
+    assert "score_mean" not in plain[0].rows[0].cells
+    (table,) = build_tables(records, {records[0].dataset_id: Reference(0.0, 4.0, 2.0)})
+    score, cost = table.rows[0].cells["score_mean"], table.rows[0].cells["cost_mean"]
+    assert score.mean == pytest.approx(0.875) and score.std == pytest.approx(0.125)  # per-run scores .75, 1
+    assert cost.mean == pytest.approx(0.75) and cost.low <= cost.mean <= cost.high
+    assert "Normalised score" in format_markdown([table]) and "Normalised cost" in format_markdown([table])
+    row = next(csv.DictReader(io.StringIO(format_csv([table]))))
+    assert float(row["score_mean_mean"]) == pytest.approx(0.875) and row["score_mean_ci_low"] != ""
+    assert next(csv.DictReader(io.StringIO(format_csv(plain))))["score_mean_mean"] == ""
 
 
 def test_reference_normalisation_matches_minari_and_dsrl():
@@ -85,17 +106,16 @@ def test_probability_of_improvement_matrix_hand_computed():
     assert intervals.improvement_matrix(grouped, "quick", "reward")["A", "C"] is None
 
 
-def test_markdown_and_csv_are_reproducible_and_complete():
+def test_aggregate_markdown_and_csv_are_reproducible_and_complete():
     md = intervals.format_markdown(GROUPED, REFERENCES)
     assert md == intervals.format_markdown(GROUPED, REFERENCES)
-    assert "| A | 2 | 3.00 [2.00, 4.00] |" in md and "IQM normalised score" in md and "P(row > column)" in md
+    assert "IQM normalised score" in md and "P(row > column)" in md
     assert "| A |  | 1.00 [1.00, 1.00] |" in md  # A over B, diagonal empty
     rows = list(csv.DictReader(io.StringIO(intervals.format_csv(GROUPED, REFERENCES))))
     assert tuple(rows[0]) == intervals.CSV_COLUMNS
-    stats = {(r["statistic"], r["method"], r["versus"], r["dataset_id"]) for r in rows}
-    assert ("score_mean", "A", "", "toy/a-v0") in stats and ("iqm_cost", "B", "", "") in stats
-    assert ("improvement_violations", "B", "A", "") in stats
-    assert len(rows) == 2 * 2 * 6 + 2 * 2 + 2 * 2  # cells, IQM (2 methods x 2), improvement (2 pairs x 2)
+    stats = {(r["statistic"], r["method"], r["versus"]) for r in rows}
+    assert ("iqm_cost", "B", "") in stats and ("improvement_violations", "B", "A") in stats
+    assert len(rows) == 2 * 2 + 2 * 2  # IQM (2 methods x 2), improvement (2 pairs x 2)
 
 
 def test_dataset_reference_reads_the_minari_metadata(monkeypatch):
