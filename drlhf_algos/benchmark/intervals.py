@@ -119,10 +119,11 @@ def _per_run(grouped, references, preset: str, what: str) -> dict[str, dict]:
 
 
 def iqm_table(grouped, references, preset: str) -> list[tuple[str, int, int, Interval, Interval]]:
-    """(method, envs, runs, IQM normalised score, IQM normalised cost) per method, over the referenced envs."""
+    """(method, envs, runs, IQM normalised score, IQM normalised cost) per method, over the referenced envs it ran
+    (methods that ran different envs are then compared on different sets: the envs column says so)."""
     scores, costs = _per_run(grouped, references, preset, "score"), _per_run(grouped, references, preset, "cost")
     rows = []
-    for label, tasks in scores.items():
+    for label, tasks in sorted(scores.items(), key=lambda item: _method_order(item[0])):
         s = iqm_interval(list(tasks.values()), reps=REPS, seed=SEED)
         c = iqm_interval(list(costs[label].values()), reps=REPS, seed=SEED)
         rows.append((label, len(tasks), sum(len(v) for v in tasks.values()), s, c))
@@ -148,12 +149,12 @@ def improvement_matrix(grouped, preset: str, what: str) -> dict[tuple[str, str],
 
 
 NOTE = (
-    f"Cells: estimate [95% CI]. Estimate: mean over seeds of each run's figure over its evaluation episodes. CI: "
-    f"two-level bootstrap, seeds resampled and then each drawn seed's episodes ({REPS} replicates, seed {SEED}; "
-    "widened for few seeds, see drlhf_algos.stats; with 4 seeds no bootstrap interval reaches past the seeds' range, "
-    "so coverage is about 89%, not 95%). Normalised score: (R - ref_min_score) / (ref_max_score - ref_min_score), "
-    "0 = uniform-random policy, 1 = the better behaviour policy; normalised cost: (C + eps) / (threshold + eps), "
-    "below 1 = within the dataset's cost threshold; '-' where the dataset is not installed or records no references."
+    f"Intervals: two-level bootstrap, seeds resampled and then each drawn seed's episodes ({REPS} replicates, seed "
+    f"{SEED}; widened for few seeds, see drlhf_algos.stats). With 4 seeds no bootstrap interval reaches past the "
+    "seeds' range, so coverage is about 89%, not 95%; with 1 seed only episodes vary. Where the dataset records "
+    "reference scores: normalised score (R - ref_min_score) / (ref_max_score - ref_min_score), 0 = uniform-random "
+    "policy, 1 = the better behaviour policy; normalised cost (C + eps) / (threshold + eps), below 1 = within the "
+    "dataset's cost threshold (eps = 1 only for a zero threshold)."
 )
 
 
