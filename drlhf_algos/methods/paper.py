@@ -89,7 +89,7 @@ class PaperMethod:
         cache = Path(context.cache_dir or context.workdir) / "reward_models"
         path = cache / f"{reward_model_key(spec.dataset_id, spec.seed, config.reward)}.pt"
         if not path.exists():
-            save_model(fit_reward_model(data, config.reward, seed=spec.seed), path)
+            save_model(fit_reward_model(data, config.reward, seed=spec.seed, progress=context.progress), path)
         context.run_dir.mkdir(parents=True, exist_ok=True)
         shutil.copyfile(path, context.run_dir / REWARD_MODEL_FILE)
         return load_model(path)  # identical predictions to a later cache hit (eval mode, same weights)

@@ -15,6 +15,7 @@ The presets of the paper's methods (``quick``, ``paper``, ``micro``) are in :mod
 from __future__ import annotations
 
 from drlhf_algos.preferences import PreferenceData
+from drlhf_algos.reward._training import progress_bars
 from drlhf_algos.reward.bradley_terry import BradleyTerryConfig, fit_bradley_terry
 from drlhf_algos.reward.distributional import DistributionalConfig, fit_distributional
 from drlhf_algos.reward.ensemble import EnsembleConfig, fit_ensemble
@@ -22,8 +23,14 @@ from drlhf_algos.reward.ensemble import EnsembleConfig, fit_ensemble
 __all__ = ["fit_reward_model"]
 
 
-def fit_reward_model(data: PreferenceData, config, seed: int = 0):
-    """Fit the reward learner of ``config`` (a Bradley-Terry, ensemble or distributional config) on ``data``."""
+def fit_reward_model(data: PreferenceData, config, seed: int = 0, progress: bool = False):
+    """Fit the reward learner of ``config`` (a Bradley-Terry, ensemble or distributional config) on ``data``;
+    ``progress`` draws a tqdm bar per optimisation loop (steps and loss)."""
+    with progress_bars(progress):
+        return _fit(data, config, seed)
+
+
+def _fit(data: PreferenceData, config, seed: int):
     if isinstance(config, BradleyTerryConfig):
         return fit_bradley_terry(data, config, seed)
     if isinstance(config, EnsembleConfig):
