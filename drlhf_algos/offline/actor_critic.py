@@ -16,7 +16,7 @@ from torch import nn
 from .config import CQLConfig
 from .data import TransitionBatch
 from .losses import next_threshold
-from .multipliers import EntropyTemperature, LagrangeMultiplier
+from .multipliers import EntropyTemperature, FixedTemperature, LagrangeMultiplier
 from .networks import TanhGaussianActor, soft_update_
 from .static_cvar import ThresholdScaler
 
@@ -57,7 +57,10 @@ class ContinuousActorCritic:
         self.critic_optimizer = torch.optim.Adam(critic.parameters(), lr=config.critic_lr)
         self.actor_optimizer = torch.optim.Adam(actor.parameters(), lr=config.actor_lr)
         act_dim = actor.spec["act_dim"]
-        self.temperature = EntropyTemperature(target_entropy=-float(act_dim), lr=config.alpha_lr, device=self.device)
+        if config.entropy_alpha is None:
+            self.temperature = EntropyTemperature(-float(act_dim), lr=config.alpha_lr, device=self.device)
+        else:
+            self.temperature = FixedTemperature(config.entropy_alpha, device=self.device)
         self.lagrange = (
             LagrangeMultiplier(config.lagrange_threshold, config.lagrange_lr, config.lagrange_max, device=self.device)
             if config.lagrange
@@ -77,7 +80,7 @@ class ContinuousActorCritic:
         critic_loss.backward()
         self.critic_optimizer.step()
         if self.lagrange:
-            self.lagrange.update(penalty.mean())
+            self.lagrange.update(self.config.cql_weight * penalty.mean())
         actor_loss, log_prob = self._actor_step(ctx)
         self.temperature.update(log_prob)
         soft_update_(self.target_critic, self.critic, self.config.tau)

@@ -26,11 +26,12 @@ def make_learner(
 ):
     """CQL / CODAC for continuous actions (box ``[action_low, action_high]``, default [-1, 1]) or their discrete
     variants (``n_actions`` defaults to the largest action in the data + 1). For static CVaR without a
-    ``threshold_range`` in the config, the range comes from the data's returns-to-go under ``rewards.expected``."""
+    ``threshold_range`` in the config, the range comes from the data's returns-to-go under draws of ``rewards``
+    (see ``threshold_range_from_data``; its generator is seeded with ``seed`` and separate from training's)."""
     is_codac = isinstance(config, CODACConfig)
     threshold_range = None
     if is_codac and config.objective == "static_cvar":
-        threshold_range = config.threshold_range or threshold_range_from_data(dataset, rewards.expected, config.gamma)
+        threshold_range = config.threshold_range or threshold_range_from_data(dataset, rewards, config.gamma, seed=seed)
     if dataset.discrete:
         n_actions = n_actions or dataset.action_dim
         if is_codac:

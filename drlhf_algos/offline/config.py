@@ -41,13 +41,18 @@ class CQLConfig:
     lagrange: bool = False
     """Tune a multiplier on the penalty by dual descent so that the penalty approaches ``lagrange_threshold``."""
     lagrange_threshold: float = 10.0
-    """Target value of the penalty for the Lagrange variant."""
+    """Target value of the weighted penalty ``cql_weight * gap`` for the Lagrange variant (CQL's and CODAC's
+    ``target_action_gap``)."""
     lagrange_max: float = 100.0
     """Upper bound of the multiplier (projected after every dual step, so it can come back down)."""
     lagrange_lr: float = 3e-4
     """Adam learning rate of the log-multiplier."""
+    entropy_alpha: float | None = None
+    """SAC's entropy temperature alpha (continuous actions only): a fixed value, or None to tune it towards the
+    target entropy ``-act_dim`` from 1.0 (CORL's CQL). CQL does not back the entropy up, so alpha only keeps its
+    actor stochastic; tuned is CORL's default and kept for CQL."""
     alpha_lr: float = 3e-4
-    """Adam learning rate of SAC's log entropy temperature (continuous actions only)."""
+    """Adam learning rate of SAC's log entropy temperature when ``entropy_alpha`` is None."""
     backup_entropy: bool = False
     """Subtract ``alpha * log pi(a'|s')`` in the TD target (SAC-style soft backup)."""
     bf16_matmuls: bool = False
@@ -70,6 +75,8 @@ class CQLConfig:
             ),
         )
         _check_range(self, "gamma", 0.0, 1.0)
+        if self.entropy_alpha is not None and not self.entropy_alpha >= 0:
+            raise ValueError(f"entropy_alpha must be >= 0 or None, got {self.entropy_alpha}")
         if self.cql_weight < 0:
             raise ValueError(f"cql_weight must be >= 0, got {self.cql_weight}")
         if not self.hidden or min(self.hidden) <= 0:
@@ -84,6 +91,10 @@ class CODACConfig(CQLConfig):
     """LayerNorm after each hidden layer of the critics (CODAC default)."""
     backup_entropy: bool = True
     """Subtract ``alpha * log pi(a'|s')`` from the target quantiles, as CODAC does."""
+    entropy_alpha: float | None = 0.2
+    """Entropy temperature, fixed at 0.2 as in CODAC's risky-navigation runs (its ``--entropy false``). Tuned
+    from 1.0 (None) it stays above 0.5 for thousands of updates (Adam moves log alpha ~3e-4 per step), and the
+    backed-up ``-alpha log pi`` then outweighs rewards of order 1 per step."""
     n_quantiles: int = 32
     """Sampled fractions per state for the predicted quantiles and for the actor objective."""
     n_target_quantiles: int = 32
@@ -97,7 +108,8 @@ class CODACConfig(CQLConfig):
     """Confidence level alpha of CVaR for the ``cvar`` and ``static_cvar`` objectives."""
     threshold_range: tuple[float, float] | None = None
     """Range of the static-CVaR threshold q; offline tuples carry q ~ U(range). None: derived from the data's
-    discounted returns-to-go under the reward source's expected rewards, widened by 10% on each side."""
+    discounted returns-to-go under 16 draws of the reward source's (sampled) rewards, widened by 10% on each
+    side (``threshold_range_from_data``)."""
     n_threshold_candidates: int = 64
     """Grid size over ``threshold_range`` searched for the initial threshold at an episode's first step."""
 

@@ -119,13 +119,14 @@ class OfflineDataset:
         )
 
     def returns_to_go(self, rewards: np.ndarray, gamma: float) -> np.ndarray:
-        """Discounted return from each transition to its episode's end, (N,), for per-transition ``rewards``."""
+        """Discounted return from each transition to its episode's end for per-transition ``rewards`` (..., N):
+        (N,) for one reward array, (D, N) for D draws of them at once."""
         rewards = np.asarray(rewards, dtype=np.float64)
-        if rewards.shape != (len(self),):
-            raise ValueError(f"rewards must have shape ({len(self)},), got {rewards.shape}")
-        out = np.empty(len(self))
-        running = 0.0
+        if rewards.ndim not in (1, 2) or rewards.shape[-1] != len(self):
+            raise ValueError(f"rewards must have shape ({len(self)},) or (D, {len(self)}), got {rewards.shape}")
+        out = np.empty(rewards.shape)
+        running = np.zeros(rewards.shape[:-1])
         for i in range(len(self) - 1, -1, -1):  # one pass; N is at most a few million
-            running = rewards[i] + (0.0 if self.episode_ends[i] else gamma * running)
-            out[i] = running
+            running = rewards[..., i] + (0.0 if self.episode_ends[i] else gamma * running)
+            out[..., i] = running
         return out

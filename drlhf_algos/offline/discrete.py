@@ -39,7 +39,7 @@ class _DiscreteLearner:
         (td_loss + weight * penalty.sum()).backward()
         self.critic_optimizer.step()
         if self.lagrange:
-            self.lagrange.update(penalty.mean())
+            self.lagrange.update(self.config.cql_weight * penalty.mean())
         soft_update_(self.target_critic, self.critic, self.config.tau)
         multiplier = self.lagrange.value if self.lagrange else torch.ones((), device=self.device)
         td, pen, mult = torch.stack([td_loss, penalty.mean(), multiplier]).tolist()

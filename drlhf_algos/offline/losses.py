@@ -12,17 +12,19 @@ import torch.nn.functional as F
 def quantile_huber_loss(
     pred: torch.Tensor, target: torch.Tensor, taus: torch.Tensor, kappa: float = 1.0
 ) -> torch.Tensor:
-    """Quantile-Huber TD loss (paper Eq. 12; Dabney et al. 2018), mean over batch and pairs, summed over N.
+    """Quantile-Huber TD loss (paper Eq. 12; Dabney et al. 2018), the mean over batch, N fractions and M targets.
 
     pred (..., N) predicted quantiles at fractions taus (..., N); target (..., M) target samples (no gradient).
-    ``rho(u) = |tau - 1{u < 0}| * huber_kappa(u) / kappa`` with ``u = target_j - pred_i``.
+    ``rho(u) = |tau - 1{u < 0}| * huber_kappa(u) / kappa`` with ``u = target_j - pred_i``. Eq. 12 and CODAC's code
+    average over the predicted fractions (CODAC: ``rho.sum(-1).mean()`` with target weights summing to 1), so the
+    loss does not grow with N and the conservative weight keeps its meaning next to it.
     """
     assert pred.shape == taus.shape, f"pred {tuple(pred.shape)} and taus {tuple(taus.shape)} differ"
     assert pred.shape[:-1] == target.shape[:-1], f"pred {tuple(pred.shape)} vs target {tuple(target.shape)}"
     u = target.detach().unsqueeze(-2) - pred.unsqueeze(-1)  # (..., N, M)
     huber = F.huber_loss(u, torch.zeros_like(u), reduction="none", delta=kappa)
     weight = torch.abs(taus.unsqueeze(-1) - (u.detach() < 0).to(u.dtype))
-    return (weight * huber / kappa).mean(-1).sum(-1).mean()
+    return (weight * huber / kappa).mean()
 
 
 def conservative_penalty(ood_values: torch.Tensor, data_values: torch.Tensor, temperature: float = 1.0) -> torch.Tensor:

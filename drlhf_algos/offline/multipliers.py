@@ -1,4 +1,4 @@
-"""Scalars tuned by gradient steps: SAC's entropy temperature and the bounded CQL Lagrange multiplier."""
+"""Scalars tuned by gradient steps (SAC's entropy temperature, the bounded CQL Lagrange multiplier) or held fixed."""
 
 from __future__ import annotations
 
@@ -43,8 +43,32 @@ class EntropyTemperature(_LogScalar):
         self._step(entropy_temperature_loss(self.log_value, log_prob, self.target_entropy))
 
 
+class FixedTemperature:
+    """A constant entropy temperature (``entropy_alpha`` set): CODAC's risky-navigation runs fix alpha = 0.2."""
+
+    def __init__(self, value: float, device: str | torch.device = "cpu"):
+        self._value = torch.tensor(float(value), device=device)
+
+    @property
+    def value(self) -> torch.Tensor:
+        return self._value
+
+    def update(self, log_prob: torch.Tensor) -> None:
+        pass
+
+    def state_dict(self) -> dict:
+        return {"value": self._value.clone()}
+
+    def load_state_dict(self, state: dict) -> None:
+        self._value.copy_(state["value"])
+
+
 class LagrangeMultiplier(_LogScalar):
     """Dual variable of the conservative penalty, kept in ``(0, maximum]``.
+
+    ``update`` takes the weighted gap ``cql_weight * gap`` and raises the multiplier while it exceeds the
+    threshold, as CQL's and CODAC's reference code compare ``min_q_weight * gap`` with ``target_action_gap``
+    (CORL's ``cql.py`` compares the raw gap instead; with weight 10 and threshold 10 the two differ tenfold).
 
     After each dual step the log-multiplier is projected onto ``<= log(maximum)``. CORL instead clamps
     ``exp(log_alpha)`` in the forward pass, which zeroes the gradient at the bound so the multiplier can never

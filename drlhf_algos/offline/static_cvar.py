@@ -7,7 +7,9 @@ them open:
 - **Threshold of offline tuples.** Offline data carries no q, so each sampled tuple gets a fresh
   ``q ~ U(low, high)`` per batch, and its target uses ``q' = (q - r) / gamma`` with the same (possibly freshly
   sampled) reward r: the critic learns ``Z(x, q, a)`` for every threshold of the range. The default range is the
-  span of the data's discounted returns-to-go (expected rewards), widened by 10% of the span on each side.
+  span of the data's discounted returns-to-go under ``N_RANGE_DRAWS`` draws of the reward source's rewards (its
+  samples, not only their means: with reward noise the alpha-quantile of a path's return lies below its expected
+  return), widened by 10% of the span on each side.
 - **Initial threshold.** The paper sets q0 to the alpha-quantile of Z(x0, a0) with a0 = argmax CVaR_alpha. With
   a q-conditioned critic we maximise the Rockafellar-Uryasev objective ``q + W(x0, q, a) / alpha`` over a grid of
   q (and over actions): its maximum is CVaR_alpha and its maximiser the alpha-quantile, the same q0 when the
@@ -27,13 +29,25 @@ from .losses import rockafellar_uryasev, static_cvar_score
 
 TIE_BREAK = 1e-3
 RANGE_MARGIN = 0.1
+N_RANGE_DRAWS = 16
 
 
 def threshold_range_from_data(
-    dataset: OfflineDataset, expected_rewards: np.ndarray, gamma: float
+    dataset: OfflineDataset, rewards, gamma: float, n_draws: int = N_RANGE_DRAWS, seed: int = 0
 ) -> tuple[float, float]:
-    """Span of the discounted returns-to-go, widened by 10% on each side (at least 1.0 wide)."""
-    returns = dataset.returns_to_go(expected_rewards, gamma)
+    """Span of the discounted returns-to-go, widened by 10% on each side (at least 1.0 wide).
+
+    ``rewards`` is a reward source (its returns under ``n_draws`` draws of every transition's reward, from a
+    generator seeded with ``seed``; one draw suffices for sources with fixed rewards) or an array (N,) of rewards.
+    """
+    if callable(rewards):
+        indices, rng = np.arange(len(dataset)), np.random.default_rng(seed)
+        first = np.asarray(rewards(indices, rng))
+        draws = [first] + [np.asarray(rewards(indices, rng)) for _ in range(n_draws - 1)]
+        if all(np.array_equal(d, first) for d in draws[1:]):
+            draws = [first]
+        rewards = np.stack(draws)
+    returns = dataset.returns_to_go(rewards, gamma)
     low, high = float(returns.min()), float(returns.max())
     margin = max(RANGE_MARGIN * (high - low), 0.5)
     return low - margin, high + margin

@@ -119,7 +119,10 @@ def test_risk_neutral_learner_takes_the_short_risky_path(fork_data, config):
 
 
 def test_static_cvar_learner_takes_the_long_safe_path(fork_data):
-    policy = _trained_policy(CODACConfig(**SMALL, **QUANTILES, objective="static_cvar", cvar_alpha=0.1), fork_data)
+    # The quantile TD loss is a mean over the 16 fractions (Eq. 12), its gradient per fraction bounded: the penalty
+    # weight that leaves this calibrated distribution (not pushed below the data's returns) is SMALL's 0.1 / 16.
+    config = CODACConfig(**{**SMALL, "cql_weight": 0.1 / 16}, **QUANTILES, objective="static_cvar", cvar_alpha=0.1)
+    policy = _trained_policy(config, fork_data)
     assert _first_action(policy) == 1
     # q0 is the alpha-quantile of the safe return (-4.095) and then tracks the remaining return exactly.
     assert policy.threshold[0] == pytest.approx(-4.095, abs=0.5)

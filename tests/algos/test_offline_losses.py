@@ -33,13 +33,23 @@ def test_quantile_huber_loss_single_pairs():
     assert loss.item() == pytest.approx(0.6)
 
 
-def test_quantile_huber_loss_sums_over_fractions_and_averages_over_targets():
+def test_quantile_huber_loss_averages_over_fractions_and_targets():
     pred, taus = torch.tensor([[0.0, 1.0]]), torch.tensor([[0.25, 0.75]])
     target = torch.tensor([[0.5, 3.0]])
     u = target.view(1, 1, 2) - pred.view(1, 2, 1)
     huber = F.huber_loss(u, torch.zeros_like(u), reduction="none")
-    expected = (torch.abs(taus.view(1, 2, 1) - (u < 0).float()) * huber).mean(-1).sum()
+    expected = (torch.abs(taus.view(1, 2, 1) - (u < 0).float()) * huber).mean()
     assert quantile_huber_loss(pred, target, taus).item() == pytest.approx(expected.item())
+
+
+def test_quantile_huber_loss_of_n_identical_fractions_equals_the_one_fraction_loss():
+    # Eq. 12 and CODAC average over the predicted fractions: repeating one fraction N times must not scale the loss
+    # by N (a sum over fractions would make the conservative weight effectively cql_weight / N).
+    torch.manual_seed(0)
+    pred, target, tau = torch.randn(5, 1), torch.randn(5, 7), torch.rand(5, 1)
+    one = quantile_huber_loss(pred, target, tau)
+    for n in (2, 16, 32):
+        assert quantile_huber_loss(pred.expand(5, n), target, tau.expand(5, n)).item() == pytest.approx(one.item())
 
 
 def test_quantile_huber_minimiser_is_the_tau_quantile():
