@@ -55,6 +55,11 @@ class CQLConfig:
     """Adam learning rate of SAC's log entropy temperature when ``entropy_alpha`` is None."""
     backup_entropy: bool = False
     """Subtract ``alpha * log pi(a'|s')`` in the TD target (SAC-style soft backup)."""
+    reward_normalisation: str = "cost"
+    """How learned rewards are normalised before offline RL (``normalise.normalise_rewards``, applied by the caller
+    that builds the reward source): ``"cost"`` ((r - max) / std over the dataset: every expected step costs, so
+    reaching the goal beats loitering whatever offset the reward model chose), ``"standardise"`` ((r - mean) /
+    std) or ``"none"``. True rewards are not normalised."""
     bf16_matmuls: bool = False
     """Run the networks' matmuls in bfloat16 under ``torch.autocast`` (CPUs with AMX, GPU tensor cores); network
     outputs, losses, targets, weights and optimiser state stay float32. About 3 significant digits per output."""
@@ -75,6 +80,10 @@ class CQLConfig:
             ),
         )
         _check_range(self, "gamma", 0.0, 1.0)
+        if self.reward_normalisation not in ("cost", "standardise", "none"):
+            raise ValueError(
+                f"reward_normalisation must be cost, standardise or none, got {self.reward_normalisation!r}"
+            )
         if self.entropy_alpha is not None and not self.entropy_alpha >= 0:
             raise ValueError(f"entropy_alpha must be >= 0 or None, got {self.entropy_alpha}")
         if self.cql_weight < 0:
