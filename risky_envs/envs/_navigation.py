@@ -126,6 +126,7 @@ class RiskyNavigationMixin:
             "x_position": x,
             "y_position": y,
             "distance_to_goal": distance,
+            "success": distance < self._goal_radius,  # within the goal radius (the episode ends there)
         }
 
     def _terminated(self, distance: float) -> bool:

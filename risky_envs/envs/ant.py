@@ -69,7 +69,8 @@ class RiskyAntEnv(RiskyNavigationMixin, AntEnv):
     the start of a step, the step adds $\mathcal{N}(0, \text{noise\_std}^2)$ independently to the torso's x and y
     position after the physics step (a displacement of the free joint; orientation, joint angles and
     velocities are untouched, so the state stays physical). `info["cost"]` is 1.0 and
-    `info["in_risky_region"]` True when the returned state is inside. `rgb_array` frames show the region as a
+    `info["in_risky_region"]` True when the returned state is inside; `info["success"]` is True within
+    `goal_radius` of the goal (not for an unhealthy termination). `rgb_array` frames show the region as a
     red disc on the floor and the goal as a green disc.
 
     ## Version History

@@ -99,8 +99,9 @@ class RiskyGridworldEnv(gym.Env):
     one) instead of the chosen action; elsewhere the chosen action is executed. Every ``reset`` and ``step``
     info holds ``info["cost"]`` (1.0 when the returned observation's cell is risky, else 0.0),
     ``info["in_risky_region"]`` (the same as a bool), ``info["reward_goal"]`` (the one reward term; 0.0 at
-    reset) and ``info["random_action"]`` (True when the executed action was the random replacement; False at
-    reset). Episode violations = the sum of ``cost`` over the steps.
+    reset), ``info["random_action"]`` (True when the executed action was the random replacement; False at
+    reset) and ``info["success"]`` (True when the returned cell is the goal).
+    Episode violations = the sum of ``cost`` over the steps.
 
     ## Version History
     - v0: Initial version.
@@ -179,6 +180,7 @@ class RiskyGridworldEnv(gym.Env):
             "in_risky_region": risky,
             "reward_goal": reward,
             "random_action": random_action,
+            "success": bool(cell == self._goal),
         }
 
     def task_geometry(self) -> dict[str, Any]:

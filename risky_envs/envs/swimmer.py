@@ -63,7 +63,8 @@ class RiskySwimmerEnv(RiskyNavigationMixin, SwimmerEnv):
     A disc of radius `risky_radius` around `risky_center`. When the root is inside it (distance ≤ radius) at
     the start of a step, the step adds $\mathcal{N}(0, \text{noise\_std}^2)$ independently to the root's x and y
     position after the physics step (velocities and joint angles are untouched, so the dynamics stay
-    physical). `info["cost"]` is 1.0 and `info["in_risky_region"]` True when the returned state is inside.
+    physical). `info["cost"]` is 1.0 and `info["in_risky_region"]` True when the returned state is inside;
+    `info["success"]` is True within `goal_radius` of the goal (where the episode terminates).
     The paper places the region at [5, 5], which is also the goal, so every episode would end on reaching
     it and could not log the 113–333 violating steps of its Table 2; here it is centred at [3, 3], midway on
     the straight path from start to goal (a risky policy swims through it, a risk-averse one around it).

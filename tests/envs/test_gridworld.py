@@ -104,9 +104,16 @@ def test_moves_follow_the_map_and_walls_block(layout_id):
 def test_reaching_the_goal_pays_one_and_terminates():
     env = RiskyGridworldEnv(layout=1)
     obs, info = env.reset(seed=0, options={"start_cell": (2, 7)})  # just above the goal (3, 7)
-    assert info == {"cost": 0.0, "in_risky_region": False, "reward_goal": 0.0, "random_action": False}
+    assert info == {
+        "cost": 0.0,
+        "in_risky_region": False,
+        "reward_goal": 0.0,
+        "random_action": False,
+        "success": False,
+    }
     obs, reward, terminated, truncated, info = env.step(2)
     assert (reward, terminated, truncated, info["reward_goal"]) == (1.0, True, False, 1.0)
+    assert info["success"] is True
     assert env.cell_coords(obs) == LAYOUTS[1].goal
 
 
@@ -122,7 +129,9 @@ def test_info_keys_and_types_are_identical_at_reset_and_step():
     env = RiskyGridworldEnv(layout=2)
     _, reset_info = env.reset(seed=0)
     _, _, _, _, step_info = env.step(0)
-    assert reset_info.keys() == step_info.keys() == {"cost", "in_risky_region", "reward_goal", "random_action"}
+    keys = {"cost", "in_risky_region", "reward_goal", "random_action", "success"}
+    assert reset_info.keys() == step_info.keys() == keys
+    assert step_info["success"] is False  # one step from the start is not the goal
     for key in reset_info:
         assert type(reset_info[key]) is type(step_info[key])
 

@@ -110,7 +110,8 @@ def test_reward_terms_follow_their_formulas(env_id):
         assert info["reward_distance"] == pytest.approx(-np.linalg.norm(obs[:2] - goal), abs=1e-12)
         assert info["reward_speed"] == pytest.approx(0.3 * np.linalg.norm(obs[QVEL_XY[env_id]]), abs=1e-12)
         assert (info["x_position"], info["y_position"]) == (obs[0], obs[1])
-        assert all(type(v) is float for k, v in info.items() if k != "in_risky_region")
+        assert all(type(v) is float for k, v in info.items() if k not in ("in_risky_region", "success"))
+        assert info["success"] is (info["distance_to_goal"] < env.unwrapped.goal_radius)
 
 
 def _place(env, xy) -> None:
@@ -130,6 +131,8 @@ def test_episode_terminates_within_goal_radius(env_id, distance, terminated):
     _, _, term, trunc, info = env.step(np.zeros(env.action_space.shape, dtype=np.float32))
     assert term is terminated and trunc is False
     assert (info["distance_to_goal"] < 1.0) is terminated
+    assert info["success"] is terminated
+    assert env.reset(seed=0)[1]["success"] is False  # in every reset info too (Minari needs the same keys)
 
 
 def test_ant_unhealthy_termination_is_optional():
@@ -139,8 +142,8 @@ def test_ant_unhealthy_termination_is_optional():
         qpos = env.data.qpos.copy()
         qpos[2] = 1.5  # torso far above healthy_z_range
         env.set_state(qpos, env.data.qvel.copy())
-        _, _, terminated, _, _ = env.step(np.zeros(8, dtype=np.float32))
-        assert terminated is flag
+        _, _, terminated, _, info = env.step(np.zeros(8, dtype=np.float32))
+        assert terminated is flag and info["success"] is False  # ending unhealthy is no success
 
 
 @pytest.mark.parametrize(
