@@ -1,207 +1,68 @@
-"""Updates per second of our CQL and CODAC against a CORL-style loop over critics, and against d3rlpy's CQL.
+"""Updates per second of our CQL, CODAC and their discrete variants, eager and compiled, against a CORL-style loop.
 
-Identical shapes for everyone: batch 256, 3x256 MLPs (critics and actor), twin critics, 10 sampled actions per
-state and source (uniform, policy at s, policy at s'), 32 quantile fractions (and 32 target fractions) for CODAC,
-obs_dim 17, act_dim 6, one torch thread. The peer (``CorlStyleCQL`` / ``CorlStyleCODAC`` below, written here for
-this benchmark, clearly not ours) is the straightforward PyTorch layout of CORL's ``cql.py`` and CODAC's code:
-one ``nn.Module`` per critic, called once per critic and per action source. Ours run all members and all action
-sources through one batched pass (the CODAC critic in two: data rows and sampled-action rows). FLOPs per update
-are counted with ``torch.utils.flop_counter`` and compared with 2048x2048 matmul peaks (float32 sgemm; bfloat16
-for the opt-in ``bf16_matmuls``) measured in the same process. Runs alternate (ours, peer, ours, peer, ...) so
-load changes on a shared machine hit both; medians are printed. The last line is a ratio (fp32 vs fp32).
+Shapes (``--shape``): ``quick`` is the quick preset (batch 128, 2x128 networks, 16 quantile fractions) at PointMaze's
+dimensions (obs 4, act 2) and Gridworld's (63 one-hot cells, 4 actions); ``paper`` is Appendix B's (batch 256, 3x256,
+32 fractions) at obs 17, act 6 (continuous) and 63 / 4 (discrete). Twin critics, 10 sampled actions per state and
+source (uniform, policy at s, policy at s'), one torch thread. Our CODAC runs the static-CVaR objective (the
+threshold-augmented critic of D-RLHF); the peer's is risk-neutral (no threshold input, otherwise the same work).
 
-Run: ``PYTHONPATH=. python bench/offline_update_rate.py [--seconds 6] [--rounds 3] [--batch 256 --width 256
---quantiles 32]``.
-d3rlpy is measured only if importable (``pip install d3rlpy`` pins gymnasium 1.0; install it into a separate
-directory on PYTHONPATH if your environment must keep a newer gymnasium).
+The peer (``corl_style.py``) is the straightforward PyTorch layout of CORL's ``cql.py`` and CODAC's code: one
+``nn.Module`` per critic, called once per critic and per action source. Ours run all members and all action sources
+through one batched pass; ``compiled`` is ours with ``compile=True`` (``torch.compile`` of the loss computations,
+forward and backward). The first compiled update includes compilation: its seconds and the break-even number of
+updates (compilation / time saved per update) are printed. Runs alternate (ours, compiled, peer, ...) so load
+changes on a shared machine hit all alike; medians are printed, then ratios against the peer.
+
+Run: ``PYTHONPATH=. python bench/offline_update_rate.py --shape quick [--seconds 4] [--rounds 3]
+[--learners cql codac dcql dcodac] [--bf16]``. d3rlpy's CQL is measured too if importable (continuous CQL only).
 """
 
 from __future__ import annotations
 
 import argparse
-import copy
+import dataclasses
 import math
 import statistics
 import time
 
 import numpy as np
 import torch
-import torch.nn.functional as F
-from torch import nn
 from torch.utils.flop_counter import FlopCounterMode
 
-from drlhf_algos.offline import CODACConfig, CQLConfig, OfflineDataset, make_learner
-from drlhf_algos.offline.data import TransitionBatch
-from drlhf_algos.offline.reward_source import FixedRewards
+from bench.corl_style import CorlStyleCODAC, CorlStyleCQL, CorlStyleDiscreteCODAC, CorlStyleDiscreteCQL, Shapes
+from drlhf_algos.offline import CODACConfig, CQLConfig, FixedRewards, OfflineDataset, make_learner
 
-OBS, ACT, BATCH, HIDDEN, K, N_TAU = 17, 6, 256, (256, 256, 256), 10, 32
-
-
-# ---------------------------------------------------------------------------------------------------------------
-# Peer: a straightforward CORL-style implementation (one module per critic, a call per critic and per source).
-# ---------------------------------------------------------------------------------------------------------------
-def _mlp(in_dim, out_dim, layer_norm=False):
-    layers, sizes = [], [in_dim, *HIDDEN]
-    for a, b in zip(sizes[:-1], sizes[1:], strict=True):
-        layers += [nn.Linear(a, b)] + ([nn.LayerNorm(b)] if layer_norm else []) + [nn.ReLU()]
-    return nn.Sequential(*layers, nn.Linear(HIDDEN[-1], out_dim))
+SHAPES = {
+    "quick": dict(obs=4, act=2, n_actions=4, batch=128, hidden=(128, 128), k=10, n_tau=16),
+    "paper": dict(obs=17, act=6, n_actions=4, batch=256, hidden=(256, 256, 256), k=10, n_tau=32),
+}
+DISCRETE_OBS = 63
+PEERS = {"cql": CorlStyleCQL, "codac": CorlStyleCODAC, "dcql": CorlStyleDiscreteCQL, "dcodac": CorlStyleDiscreteCODAC}
 
 
-class _PeerActor(nn.Module):
-    def __init__(self):
-        super().__init__()
-        self.net = _mlp(OBS, 2 * ACT)
-
-    def forward(self, obs, repeat=None):
-        if repeat is not None:
-            obs = obs.unsqueeze(1).repeat(1, repeat, 1).view(-1, OBS)
-        mean, log_std = self.net(obs).chunk(2, -1)
-        normal = torch.distributions.Normal(mean, log_std.clamp(-5, 2).exp())
-        raw = normal.rsample()
-        action = torch.tanh(raw)
-        log_prob = (normal.log_prob(raw) - torch.log(1 - action.pow(2) + 1e-6)).sum(-1)
-        return (action, log_prob) if repeat is None else (action.view(-1, repeat, ACT), log_prob.view(-1, repeat))
-
-
-class _PeerQ(nn.Module):
-    def __init__(self):
-        super().__init__()
-        self.net = _mlp(OBS + ACT, 1)
-
-    def forward(self, obs, actions):
-        if actions.dim() == 3:  # (B, K, act): repeat the observations
-            k = actions.shape[1]
-            obs = obs.unsqueeze(1).repeat(1, k, 1).view(-1, OBS)
-            return self.net(torch.cat([obs, actions.reshape(-1, ACT)], -1)).view(-1, k)
-        return self.net(torch.cat([obs, actions], -1)).squeeze(-1)
-
-
-class _PeerQuantile(nn.Module):
-    """CODAC's QuantileMlp shape: base layer, cosine tau embedding, product, remaining layers."""
-
-    def __init__(self):
-        super().__init__()
-        self.base = nn.Sequential(nn.Linear(OBS + ACT, HIDDEN[0]), nn.LayerNorm(HIDDEN[0]), nn.ReLU())
-        self.tau = nn.Sequential(nn.Linear(64, HIDDEN[0]), nn.LayerNorm(HIDDEN[0]), nn.ReLU())
-        layers = []
-        for a, b in zip(HIDDEN[:-1], HIDDEN[1:], strict=True):
-            layers += [nn.Linear(a, b), nn.LayerNorm(b), nn.ReLU()]
-        self.head = nn.Sequential(*layers, nn.Linear(HIDDEN[-1], 1))
-        self.register_buffer("freqs", math.pi * torch.arange(64.0))
-
-    def forward(self, obs, actions, taus):  # (B, d), (B, a), (B, N) -> (B, N)
-        h = self.base(torch.cat([obs, actions], -1))
-        e = self.tau(torch.cos(taus.unsqueeze(-1) * self.freqs))
-        return self.head(h.unsqueeze(1) * e).squeeze(-1)
-
-
-class _PeerBase:
-    def __init__(self, critic_cls):
-        self.actor = _PeerActor()
-        self.critics = [critic_cls(), critic_cls()]
-        self.targets = [copy.deepcopy(c) for c in self.critics]
-        self.log_alpha = torch.zeros((), requires_grad=True)
-        self.actor_opt = torch.optim.Adam(self.actor.parameters(), 3e-5)
-        self.critic_opts = [torch.optim.Adam(c.parameters(), 3e-4) for c in self.critics]
-        self.alpha_opt = torch.optim.Adam([self.log_alpha], 3e-4)
-
-    def _finish(self, alpha_loss, policy_loss, critic_loss):
-        self.alpha_opt.zero_grad()
-        alpha_loss.backward()
-        self.alpha_opt.step()
-        self.actor_opt.zero_grad()
-        policy_loss.backward()
-        self.actor_opt.step()
-        for opt in self.critic_opts:
-            opt.zero_grad()
-        critic_loss.backward()
-        for opt in self.critic_opts:
-            opt.step()
-        with torch.no_grad():
-            for target, critic in zip(self.targets, self.critics, strict=True):
-                for tp, p in zip(target.parameters(), critic.parameters(), strict=True):
-                    tp.data.mul_(1 - 5e-3).add_(5e-3 * p.data)
-
-
-class CorlStyleCQL(_PeerBase):
-    def __init__(self):
-        super().__init__(_PeerQ)
-
-    def update(self, b: TransitionBatch):
-        obs, act, rew, nobs, done = b.observations, b.actions, b.rewards, b.next_observations, b.terminals
-        new_actions, log_pi = self.actor(obs)
-        alpha_loss = -(self.log_alpha * (log_pi - ACT).detach()).mean()
-        alpha = self.log_alpha.exp().detach()
-        q_new = torch.min(self.critics[0](obs, new_actions), self.critics[1](obs, new_actions))
-        policy_loss = (alpha * log_pi - q_new).mean()
-        q_pred = [c(obs, act) for c in self.critics]
-        next_actions, _ = self.actor(nobs)
-        target_q = torch.min(self.targets[0](nobs, next_actions), self.targets[1](nobs, next_actions))
-        td_target = (rew + 0.99 * (1 - done) * target_q).detach()
-        random = torch.empty(BATCH, K, ACT).uniform_(-1, 1)
-        cur, cur_lp = (t.detach() for t in self.actor(obs, repeat=K))
-        nxt, nxt_lp = (t.detach() for t in self.actor(nobs, repeat=K))
-        loss = 0.0
-        for c, q in zip(self.critics, q_pred, strict=True):
-            cat = torch.cat([c(obs, random) - math.log(0.5**ACT), c(obs, nxt) - nxt_lp, c(obs, cur) - cur_lp], 1)
-            loss = loss + F.mse_loss(q, td_target) + 10.0 * (torch.logsumexp(cat, 1) - q).mean()
-        self._finish(alpha_loss, policy_loss, loss)
-
-
-class CorlStyleCODAC(_PeerBase):
-    def __init__(self):
-        super().__init__(_PeerQuantile)
-
-    def update(self, b: TransitionBatch):
-        obs, act, rew, nobs, done = b.observations, b.actions, b.rewards, b.next_observations, b.terminals
-        new_actions, log_pi = self.actor(obs)
-        alpha_loss = -(self.log_alpha * (log_pi - ACT).detach()).mean()
-        alpha = self.log_alpha.exp().detach()
-        policy_taus = torch.rand(BATCH, N_TAU)
-        z_new = torch.min(*(c(obs, new_actions, policy_taus) for c in self.critics))
-        policy_loss = (alpha * log_pi - z_new.mean(-1)).mean()
-        with torch.no_grad():
-            next_actions, next_lp = self.actor(nobs)
-            target_taus = torch.rand(BATCH, N_TAU)
-            target_z = torch.min(*(t(nobs, next_actions, target_taus) for t in self.targets))
-            target = rew[:, None] + 0.99 * (1 - done[:, None]) * (target_z - alpha * next_lp[:, None])
-        taus, xi = torch.rand(BATCH, N_TAU), torch.rand(BATCH, 1)
-        random = torch.empty(BATCH, K, ACT).uniform_(-1, 1)
-        cur, cur_lp = (t.detach() for t in self.actor(obs, repeat=K))
-        nxt, nxt_lp = (t.detach() for t in self.actor(nobs, repeat=K))
-        obs_rep, xi_rep = obs.repeat_interleave(K, 0), xi.repeat_interleave(K, 0)
-        loss = 0.0
-        for c in self.critics:
-            z = c(obs, act, taus)
-            u = target.unsqueeze(1) - z.unsqueeze(-1)
-            huber = F.huber_loss(u, torch.zeros_like(u), reduction="none")
-            loss = loss + (torch.abs(taus.unsqueeze(-1) - (u < 0).float()) * huber).mean(-1).sum(-1).mean()
-            values = [c(obs_rep, a.reshape(-1, ACT), xi_rep).view(BATCH, K) for a in (random, nxt, cur)]
-            cat = torch.cat([values[0] - math.log(0.5**ACT), values[1] - nxt_lp, values[2] - cur_lp], 1)
-            loss = loss + 10.0 * (torch.logsumexp(cat, 1) - c(obs, act, xi).squeeze(-1)).mean()
-        self._finish(alpha_loss, policy_loss, loss)
-
-
-# ---------------------------------------------------------------------------------------------------------------
-def _d3rlpy_cql(rng):
+def _d3rlpy_cql(rng, s: Shapes):
     try:
         import d3rlpy
     except ImportError:
         return None
-    encoder = d3rlpy.models.VectorEncoderFactory(hidden_units=list(HIDDEN))
+    encoder = d3rlpy.models.VectorEncoderFactory(hidden_units=list(s.hidden))
     config = d3rlpy.algos.CQLConfig(
-        batch_size=BATCH, n_action_samples=K, n_critics=2, actor_encoder_factory=encoder, critic_encoder_factory=encoder
+        batch_size=s.batch,
+        n_action_samples=s.k,
+        n_critics=2,
+        actor_encoder_factory=encoder,
+        critic_encoder_factory=encoder,
     )
     algo = config.create(device="cpu:0")
     n = 10_000
     dataset = d3rlpy.dataset.MDPDataset(
-        rng.standard_normal((n, OBS)).astype(np.float32),
-        rng.uniform(-1, 1, (n, ACT)).astype(np.float32),
+        rng.standard_normal((n, s.obs)).astype(np.float32),
+        rng.uniform(-1, 1, (n, s.act)).astype(np.float32),
         rng.standard_normal(n).astype(np.float32),
         (np.arange(n) % 100 == 99),
     )
     algo.build_with_dataset(dataset)
-    batches = [dataset.sample_transition_batch(BATCH) for _ in range(8)]
+    batches = [dataset.sample_transition_batch(s.batch) for _ in range(8)]
     state = {"i": 0}
 
     def step():
@@ -211,15 +72,15 @@ def _d3rlpy_cql(rng):
     return step
 
 
-def _batches(rng, n=8):
+def _batches(rng, s: Shapes, discrete: bool, n=8):
+    obs_dim, size = (DISCRETE_OBS if discrete else s.obs), 4096
+    actions = rng.integers(0, s.n_actions, size) if discrete else rng.uniform(-1, 1, (size, s.act))
     data = OfflineDataset(
-        rng.standard_normal((4096, OBS)),
-        rng.uniform(-1, 1, (4096, ACT)),
-        rng.standard_normal((4096, OBS)),
-        rng.random(4096) < 0.01,
+        rng.standard_normal((size, obs_dim)), actions, rng.standard_normal((size, obs_dim)), rng.random(size) < 0.01
     )
-    rewards = FixedRewards(rng.standard_normal(4096))
-    return data, rewards, [data.batch(i, rewards(i, rng)) for i in (rng.integers(4096, size=BATCH) for _ in range(n))]
+    rewards = FixedRewards(rng.standard_normal(size))
+    batches = [data.batch(i, rewards(i, rng)) for i in (rng.integers(size, size=s.batch) for _ in range(n))]
+    return data, rewards, batches
 
 
 def _stepper(learner, batches):
@@ -260,65 +121,74 @@ def matmul_peak(dtype=torch.float32, size: int = 2048, repeats: int = 10) -> flo
     return 2 * size**3 / best
 
 
+def _contenders(name: str, s: Shapes, rng, bf16: bool) -> tuple[dict, list]:
+    discrete = name.startswith("d")
+    data, rewards, batches = _batches(rng, s, discrete)
+    shape = dict(hidden=s.hidden, n_sampled_actions=s.k)
+    if name.endswith("codac"):
+        config = CODACConfig(
+            **shape, n_quantiles=s.n_tau, n_target_quantiles=s.n_tau, objective="static_cvar", threshold_range=(-5, 5)
+        )
+    else:
+        config = CQLConfig(**shape)
+    out = {"eager": make_learner(config, data, rewards), "compiled": None}
+    if bf16:
+        out["eager bf16"] = make_learner(dataclasses.replace(config, bf16_matmuls=True), data, rewards)
+    peer_shapes = dataclasses.replace(s, obs=DISCRETE_OBS) if discrete else s
+    out["CORL-style"] = PEERS[name](peer_shapes)
+    out["compiled"] = make_learner(dataclasses.replace(config, compile=True), data, rewards)
+    return out, batches
+
+
+def _measure(name: str, s: Shapes, args, rng) -> dict:
+    contenders, batches = _contenders(name, s, rng, args.bf16)
+    steps = {label: _stepper(learner, batches) for label, learner in contenders.items()}
+    if name == "cql" and (d3 := _d3rlpy_cql(rng, s)) is not None:
+        steps["d3rlpy"] = d3
+    start = time.perf_counter()
+    steps["compiled"]()  # compilation (or a cache hit) happens here
+    compile_s = time.perf_counter() - start
+    flops = {label: _flops(step) for label, step in steps.items() if label in ("eager", "CORL-style")}
+    rates = {label: [] for label in steps}
+    for _ in range(args.rounds):
+        for label, step in steps.items():
+            rates[label].append(_rate(step, args.seconds))
+    median = {label: statistics.median(r) for label, r in rates.items()}
+    return {"median": median, "rates": rates, "flops": flops, "compile_s": compile_s}
+
+
 def main():
-    global BATCH, HIDDEN, N_TAU  # the peers read the shapes from these module constants
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seconds", type=float, default=6.0, help="timed seconds per run")
+    parser.add_argument("--shape", choices=sorted(SHAPES), default="quick")
+    parser.add_argument("--seconds", type=float, default=4.0, help="timed seconds per run")
     parser.add_argument("--rounds", type=int, default=3, help="alternating rounds of all contenders")
-    parser.add_argument("--batch", type=int, default=BATCH, help="transitions per update")
-    parser.add_argument("--width", type=int, default=HIDDEN[0], help="hidden width (3 layers)")
-    parser.add_argument("--quantiles", type=int, default=N_TAU, help="CODAC fractions (and target fractions)")
+    parser.add_argument("--learners", nargs="+", choices=sorted(PEERS), default=["cql", "codac", "dcql", "dcodac"])
+    parser.add_argument("--bf16", action="store_true", help="also time the opt-in bf16 matmuls")
     args = parser.parse_args()
-    BATCH, HIDDEN, N_TAU = args.batch, (args.width,) * 3, args.quantiles
-    print(f"batch {BATCH}, hidden {HIDDEN}, {K} sampled actions per source, {N_TAU} quantiles, 1 torch thread")
+    s = Shapes(**SHAPES[args.shape])
     torch.set_num_threads(1)
     torch.manual_seed(0)
     rng = np.random.default_rng(0)
-    data, rewards, batches = _batches(rng)
-    shape = dict(hidden=HIDDEN, n_sampled_actions=K)
-    codac = dict(n_quantiles=N_TAU, n_target_quantiles=N_TAU, objective="expectation")
-    contenders = {
-        "ours CQL": make_learner(CQLConfig(**shape), data, rewards),
-        "ours CQL bf16": make_learner(CQLConfig(**shape, bf16_matmuls=True), data, rewards),
-        "CORL-style CQL": CorlStyleCQL(),
-        "ours CODAC": make_learner(CODACConfig(**shape, **codac), data, rewards),
-        "ours CODAC bf16": make_learner(CODACConfig(**shape, **codac, bf16_matmuls=True), data, rewards),
-        "CORL-style CODAC": CorlStyleCODAC(),
-    }
-    steps = {name: _stepper(learner, batches) for name, learner in contenders.items()}
-    d3 = _d3rlpy_cql(rng)
-    if d3 is not None:
-        steps["d3rlpy CQL"] = d3
-    else:
-        print("d3rlpy: not importable, skipped")
-    flops = {name: _flops(step) for name, step in steps.items() if not name.startswith("d3rlpy")}
-    peaks = {"fp32": matmul_peak(), "bf16": matmul_peak(torch.bfloat16)}
-    rates = {name: [] for name in steps}
-    for _ in range(args.rounds):
-        for name, step in steps.items():
-            rates[name].append(_rate(step, args.seconds))
-    after = matmul_peak()
-    print(
-        f"sgemm 2048^2 peak, 1 thread: {peaks['fp32'] / 1e9:.1f} GFLOP/s before the runs, {after / 1e9:.1f} after; "
-        f"bf16 matmul peak {peaks['bf16'] / 1e9:.1f} GFLOP/s"
-    )
-    median = {name: statistics.median(r) for name, r in rates.items()}
-    for name, rate in median.items():
-        extra = ""
-        if name in flops:
-            kind = "bf16" if name.endswith("bf16") else "fp32"
-            extra = f"  {flops[name] / 1e9:.2f} GFLOP/update  {rate * flops[name] / peaks[kind]:.0%} of {kind} peak"
-        print(f"{name:18s} {rate:6.2f} upd/s  (rounds: {', '.join(f'{r:.2f}' for r in rates[name])}){extra}")
-    for ours, peer in [
-        ("ours CQL", "d3rlpy CQL"),
-        ("ours CQL bf16", "d3rlpy CQL"),
-        ("ours CODAC bf16", "CORL-style CODAC"),
-        ("ours CQL bf16", "CORL-style CQL"),
-        ("ours CODAC", "CORL-style CODAC"),
-        ("ours CQL", "CORL-style CQL"),
-    ]:
-        if peer in median:
-            print(f"{ours} / {peer}: {median[ours] / median[peer]:.2f}x")
+    print(f"{args.shape} shapes: {s}; 1 torch thread; torch {torch.__version__}")
+    peak = matmul_peak()
+    results = {name: _measure(name, s, args, rng) for name in args.learners}
+    print(f"sgemm 2048^2 peak, 1 thread: {peak / 1e9:.1f} GFLOP/s before the runs, {matmul_peak() / 1e9:.1f} after")
+    for name, r in results.items():
+        for label, rate in r["median"].items():
+            extra = ""
+            if label in r["flops"]:
+                extra = f"  {r['flops'][label] / 1e9:.3f} GFLOP/update, {rate * r['flops'][label] / peak:.0%} of peak"
+            rounds = ", ".join(f"{x:.1f}" for x in r["rates"][label])
+            print(f"{name:7s} {label:11s} {rate:7.1f} upd/s  (rounds: {rounds}){extra}")
+        m = r["median"]
+        saved = 1 / m["eager"] - 1 / m["compiled"]
+        even = f"{r['compile_s'] / saved:.0f} updates" if saved > 0 else "never (compiled is not faster)"
+        print(f"{name:7s} first compiled update (compilation) {r['compile_s']:.1f} s; break-even after {even}")
+    print("ratios against the CORL-style loop (fp32):")
+    for name, r in results.items():
+        m = r["median"]
+        others = [label for label in m if label != "CORL-style"]
+        print(f"  {name:7s} " + "  ".join(f"{label} {m[label] / m['CORL-style']:.2f}x" for label in others))
 
 
 if __name__ == "__main__":

@@ -17,8 +17,10 @@ from .config import CQLConfig
 from .data import TransitionBatch
 from .losses import next_threshold
 from .multipliers import EntropyTemperature, FixedTemperature, LagrangeMultiplier
-from .networks import TanhGaussianActor, soft_update_
+from .networks import TanhGaussianActor, adam, compiled, soft_update_
 from .static_cvar import ThresholdScaler
+
+METRICS = ("critic_td_loss", "conservative_penalty", "actor_loss", "entropy_alpha", "lagrange_multiplier")
 
 
 class Contexts(NamedTuple):
@@ -54,8 +56,8 @@ class ContinuousActorCritic:
         self.config, self.critic, self.actor = config, critic, actor
         self.scaler = scaler.to(self.device) if scaler is not None else None
         self.target_critic = copy.deepcopy(critic).requires_grad_(False)
-        self.critic_optimizer = torch.optim.Adam(critic.parameters(), lr=config.critic_lr)
-        self.actor_optimizer = torch.optim.Adam(actor.parameters(), lr=config.actor_lr)
+        self.critic_optimizer = adam(critic.parameters(), config.critic_lr)
+        self.actor_optimizer = adam(actor.parameters(), config.actor_lr)
         act_dim = actor.spec["act_dim"]
         if config.entropy_alpha is None:
             self.temperature = EntropyTemperature(-float(act_dim), lr=config.alpha_lr, device=self.device)
@@ -67,39 +69,47 @@ class ContinuousActorCritic:
             else None
         )
         self.uniform_log_density = -float(torch.log(2 * actor.scale).sum())
+        self._critic_objective = compiled(self._critic_loss, config.compile)
+        self._actor_objective = compiled(self._actor_loss, config.compile)
 
     # --- the update -----------------------------------------------------------------------------------------
     def update(self, batch: TransitionBatch) -> dict[str, float]:
-        ctx = self._contexts(batch)
-        with torch.no_grad():
-            samples = self._policy_samples(ctx)
-        td_loss, penalty = self.critic_losses(batch, ctx, samples)  # scalar, (E,)
+        return dict(zip(METRICS, torch.stack(self._update(batch)).tolist(), strict=True))
+
+    def _update(self, batch: TransitionBatch) -> list[torch.Tensor]:
+        """One update; the metrics stay tensors (no host sync inside)."""
         weight = self.config.cql_weight * (self.lagrange.value if self.lagrange else 1.0)
-        critic_loss = td_loss + weight * penalty.sum()
+        critic_loss, td_loss, penalty, ctx_now, threshold = self._critic_objective(batch, weight)
         self.critic_optimizer.zero_grad(set_to_none=True)
         critic_loss.backward()
         self.critic_optimizer.step()
         if self.lagrange:
             self.lagrange.update(self.config.cql_weight * penalty.mean())
-        actor_loss, log_prob = self._actor_step(ctx)
+        self.critic.requires_grad_(False)  # the actor's loss reaches the actor's weights only
+        try:
+            actor_loss, log_prob = self._actor_objective(ctx_now, threshold)
+        finally:
+            self.critic.requires_grad_(True)
+        self.actor_optimizer.zero_grad(set_to_none=True)
+        actor_loss.backward()
+        self.actor_optimizer.step()
         self.temperature.update(log_prob)
         soft_update_(self.target_critic, self.critic, self.config.tau)
-        metrics = torch.stack(
-            [
-                td_loss,
-                penalty.mean(),
-                actor_loss,
-                self.temperature.value,
-                self.lagrange.value if self.lagrange else torch.ones((), device=self.device),
-            ]
-        ).tolist()
-        return dict(
-            zip(
-                ("critic_td_loss", "conservative_penalty", "actor_loss", "entropy_alpha", "lagrange_multiplier"),
-                metrics,
-                strict=True,
-            )
-        )
+        multiplier = self.lagrange.value if self.lagrange else torch.ones((), device=self.device)
+        return [td_loss.detach(), penalty.detach().mean(), actor_loss.detach(), self.temperature.value, multiplier]
+
+    def _critic_loss(self, batch: TransitionBatch, weight):
+        """Critic loss ``td + weight * sum_E penalty`` and its parts, with the contexts the actor step reuses."""
+        ctx = self._contexts(batch)
+        with torch.no_grad():
+            samples = self._policy_samples(ctx)
+        td_loss, penalty = self.critic_losses(batch, ctx, samples)  # scalar, (E,)
+        return td_loss + weight * penalty.sum(), td_loss, penalty, ctx.now, ctx.threshold
+
+    def _actor_loss(self, ctx_now: torch.Tensor, threshold) -> tuple[torch.Tensor, torch.Tensor]:
+        actions, log_prob = self.actor(ctx_now)
+        loss = (self.temperature.value * log_prob - self.actor_score(ctx_now, actions, threshold)).mean()
+        return loss, log_prob.detach()
 
     def critic_losses(self, batch: TransitionBatch, ctx: Contexts, samples: PolicySamples):
         """TD loss (scalar, summed over members) and conservative penalty per member (E,)."""
@@ -108,16 +118,6 @@ class ContinuousActorCritic:
     def actor_score(self, ctx_now: torch.Tensor, actions: torch.Tensor, threshold) -> torch.Tensor:
         """The value the actor maximises at (context, action), (B,)."""
         raise NotImplementedError
-
-    def _actor_step(self, ctx: Contexts) -> tuple[torch.Tensor, torch.Tensor]:
-        actions, log_prob = self.actor(ctx.now)
-        loss = (self.temperature.value * log_prob - self.actor_score(ctx.now, actions, ctx.threshold)).mean()
-        params = list(self.actor.parameters())
-        # Gradients for the actor only: the critic's weight gradients are never computed.
-        for p, g in zip(params, torch.autograd.grad(loss, params), strict=True):
-            p.grad = g
-        self.actor_optimizer.step()
-        return loss.detach(), log_prob.detach()
 
     # --- pieces ---------------------------------------------------------------------------------------------
     def _contexts(self, batch: TransitionBatch) -> Contexts:

@@ -55,6 +55,11 @@ class CQLConfig:
     """Adam learning rate of SAC's log entropy temperature when ``entropy_alpha`` is None."""
     backup_entropy: bool = False
     """Subtract ``alpha * log pi(a'|s')`` in the TD target (SAC-style soft backup)."""
+    compile: bool = False
+    """Run the update's loss computations (forward and backward) under ``torch.compile``: fewer, fused kernels for
+    the small networks here, after a one-off compilation (cached on disk by inductor for later runs). Random draws
+    inside come from inductor's generator, seeded from torch's, so a compiled run is reproducible and resumable
+    but does not repeat an eager run's numbers."""
     reward_normalisation: str = "cost"
     """How learned rewards are normalised before offline RL (``normalise.normalise_rewards``, applied by the caller
     that builds the reward source): ``"cost"`` ((r - max) / std over the dataset: every expected step costs, so

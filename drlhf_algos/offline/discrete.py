@@ -16,7 +16,7 @@ from .config import CODACConfig, CQLConfig
 from .data import TransitionBatch
 from .losses import conservative_penalty, cvar_fractions, next_threshold, quantile_huber_loss
 from .multipliers import LagrangeMultiplier
-from .networks import EnsembleMLP, QuantileEnsemble, soft_update_
+from .networks import EnsembleMLP, QuantileEnsemble, adam, compiled, soft_update_
 from .static_cvar import ThresholdScaler, tie_broken_score
 
 
@@ -25,25 +25,34 @@ class _DiscreteLearner:
         self.device = torch.device(device)
         self.config, self.critic = config, critic.to(self.device)
         self.target_critic = copy.deepcopy(critic).requires_grad_(False)
-        self.critic_optimizer = torch.optim.Adam(critic.parameters(), lr=config.critic_lr)
+        self.critic_optimizer = adam(critic.parameters(), config.critic_lr)
         self.lagrange = (
             LagrangeMultiplier(config.lagrange_threshold, config.lagrange_lr, config.lagrange_max, device=self.device)
             if config.lagrange
             else None
         )
+        self._objective = compiled(self._loss, config.compile)
 
     def update(self, batch: TransitionBatch) -> dict[str, float]:
-        td_loss, penalty = self.critic_losses(batch)
+        td, pen, mult = torch.stack(self._update(batch)).tolist()
+        return {"critic_td_loss": td, "conservative_penalty": pen, "lagrange_multiplier": mult}
+
+    def _update(self, batch: TransitionBatch) -> list[torch.Tensor]:
+        """One update; the metrics stay tensors (no host sync inside)."""
         weight = self.config.cql_weight * (self.lagrange.value if self.lagrange else 1.0)
+        loss, td_loss, penalty = self._objective(batch, weight)
         self.critic_optimizer.zero_grad(set_to_none=True)
-        (td_loss + weight * penalty.sum()).backward()
+        loss.backward()
         self.critic_optimizer.step()
         if self.lagrange:
             self.lagrange.update(self.config.cql_weight * penalty.mean())
         soft_update_(self.target_critic, self.critic, self.config.tau)
         multiplier = self.lagrange.value if self.lagrange else torch.ones((), device=self.device)
-        td, pen, mult = torch.stack([td_loss, penalty.mean(), multiplier]).tolist()
-        return {"critic_td_loss": td, "conservative_penalty": pen, "lagrange_multiplier": mult}
+        return [td_loss.detach(), penalty.detach().mean(), multiplier]
+
+    def _loss(self, batch: TransitionBatch, weight):
+        td_loss, penalty = self.critic_losses(batch)
+        return td_loss + weight * penalty.sum(), td_loss, penalty
 
     def critic_losses(self, batch: TransitionBatch) -> tuple[torch.Tensor, torch.Tensor]:
         raise NotImplementedError

@@ -12,7 +12,7 @@ from .losses import entropy_temperature_loss, lagrange_multiplier_loss
 class _LogScalar:
     def __init__(self, initial: float, lr: float, device: str | torch.device = "cpu"):
         self.log_value = torch.tensor(math.log(initial), device=device, requires_grad=True)
-        self.optimizer = torch.optim.Adam([self.log_value], lr=lr)
+        self.optimizer = torch.optim.Adam([self.log_value], lr=lr, fused=True)
 
     @property
     def value(self) -> torch.Tensor:

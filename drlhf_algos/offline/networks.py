@@ -199,6 +199,16 @@ def network_from_record(record: dict) -> nn.Module:
     return net
 
 
+def adam(params, lr: float) -> torch.optim.Adam:
+    """Adam with the fused kernel (one kernel per step instead of ~a dozen foreach ops: 3x faster steps here)."""
+    return torch.optim.Adam(params, lr=lr, fused=True)
+
+
+def compiled(fn, enabled: bool):
+    """``fn`` under ``torch.compile`` (whole graph, static shapes: a graph break is an error) when enabled."""
+    return torch.compile(fn, fullgraph=True, dynamic=False) if enabled else fn
+
+
 @torch.no_grad()
 def soft_update_(target: nn.Module, source: nn.Module, tau: float) -> None:
     """Polyak averaging ``target <- (1 - tau) target + tau source`` in one fused op over all tensors."""

@@ -1,0 +1,103 @@
+"""Effect of the reward normalisation (``drlhf_algos.offline.normalise``) on offline RL from a learned reward.
+
+Per seed: fit the quick-preset reward model on the dataset's preferences, relabel every transition, then train the
+quick-preset offline learner on the model's per-step means under each normalisation mode (``none``, ``standardise``,
+``cost``; the same reward model for all three) and evaluate the greedy / mean-action policy, counting
+``info["success"]`` (reached the goal), returns and violations. Prints the raw per-step means (their sign is the
+offset Bradley-Terry leaves free) and one line per (seed, mode).
+
+    MINARI_DATASETS_PATH=... PYTHONPATH=. python bench/reward_normalisation.py --dataset risky/gridworld-layout1-v0
+    ... --dataset risky/pointmaze-layout1-v0 --learner cql --updates 2000 --seeds 0 123
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import time
+
+import gymnasium as gym
+import minari
+import numpy as np
+import torch
+
+import risky_envs  # noqa: F401  (registers the envs)
+from drlhf_algos.offline import PRESETS, MeanRewards, OfflineDataset, learned_policy, make_learner, normalise_rewards
+from drlhf_algos.offline import train as train_offline
+from drlhf_algos.preferences import from_minari
+from drlhf_algos.reward import fit_reward_model, relabel, reward_config
+
+
+def rollouts(policy, env, episodes: int, seed: int) -> dict:
+    success, returns, violations = [], [], []
+    for i in range(episodes):
+        obs, info = env.reset(seed=seed + i)
+        start, done, total, cost = True, False, 0.0, 0.0
+        if hasattr(policy, "reset"):
+            policy.reset()
+        while not done:
+            action, _ = policy.predict(obs, episode_start=np.array([start]), deterministic=True)
+            start = False
+            obs, reward, terminated, truncated, info = env.step(action)
+            total, cost, done = total + reward, cost + info["cost"], terminated or truncated
+        success.append(bool(info["success"]))
+        returns.append(total)
+        violations.append(cost)
+    return {"success": np.mean(success), "return": np.mean(returns), "violations": np.mean(violations)}
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--dataset", default="risky/gridworld-layout1-v0")
+    parser.add_argument("--reward-method", default="rlhf")
+    parser.add_argument("--learner", default="cql", choices=("cql", "codac"))
+    parser.add_argument("--updates", type=int, default=2000)
+    parser.add_argument("--episodes", type=int, default=50)
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 123])
+    parser.add_argument("--modes", nargs="+", default=["none", "standardise", "cost"])
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    data = from_minari(args.dataset)
+    env = gym.wrappers.FlattenObservation(minari.load_dataset(args.dataset).recover_environment())
+    dataset = OfflineDataset(
+        data.observations, data.actions, data.next_observations(), data.terminations, data.truncations
+    )
+    bounds = (
+        {}
+        if data.num_actions is not None
+        else {"action_low": env.action_space.low, "action_high": env.action_space.high}
+    )
+    base = PRESETS["quick"][args.learner]
+    if args.learner == "codac":
+        base = dataclasses.replace(base, objective="expectation")
+    train_config = dataclasses.replace(PRESETS["quick"]["train"], n_updates=args.updates, checkpoint_every=args.updates)
+    print(
+        f"{args.dataset}: {len(dataset)} transitions; {args.reward_method} reward, {args.learner} quick, "
+        f"{args.updates} updates, {args.episodes} evaluation episodes"
+    )
+    for seed in args.seeds:
+        clock = time.perf_counter()
+        model = fit_reward_model(args.reward_method, data, reward_config(args.reward_method, "quick"), seed=seed)
+        labels = relabel(model, data)
+        m = labels.mean
+        print(
+            f"seed {seed}: reward model {time.perf_counter() - clock:.0f} s; per-step mean reward: mean {m.mean():+.3f}"
+            f" std {m.std():.3f} min {m.min():+.3f} max {m.max():+.3f} (positive on {np.mean(m > 0):.0%} of steps)"
+        )
+        for mode in args.modes:
+            clock = time.perf_counter()
+            source, record = normalise_rewards(MeanRewards(labels.mean), mode)
+            config = dataclasses.replace(base, reward_normalisation=mode)
+            learner = make_learner(config, dataset, source, seed=seed, **bounds)
+            train_offline(learner, dataset, source, train_config, seed=seed)
+            result = rollouts(learned_policy(learner), env, args.episodes, seed=10_000 + seed)
+            print(
+                f"  {mode:12s} offset {record['offset']:+.3f} scale {record['scale']:.3f}: success "
+                f"{result['success']:.2f}  return {result['return']:+.2f}  violations {result['violations']:.2f}"
+                f"  ({time.perf_counter() - clock:.0f} s)",
+                flush=True,
+            )
+
+
+if __name__ == "__main__":
+    main()
