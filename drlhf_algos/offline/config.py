@@ -4,6 +4,12 @@
 LayerNorm, 32 quantiles, IQN cosine embedding 64, critic lr 3e-4, actor lr 3e-5, tau 5e-3, gamma 0.99, the
 conservative penalty with 10 sampled actions and weight 10, Lagrange threshold 10, batch 256, 500 epochs of
 1000 updates. ``quick`` is sized for a 2-core CPU (a few minutes per run at one torch thread).
+
+Entropy, per learner: CODAC (both presets) fixes the temperature at 0.2 and backs ``-alpha log pi`` up, as
+CODAC's risky-navigation runs do (``--entropy false``: fixed alpha 0.2, the backup always on); CQL tunes alpha
+towards ``-act_dim`` and does not back it up, as CORL's ``cql.py`` does. A tuned alpha starts at 1.0 and Adam moves
+log alpha by about ``alpha_lr`` per update, so over a quick budget it stays above 0.5: with a backup that outweighs
+rewards of order 1 per step (the normalised learned rewards), without one it only keeps CQL's actor stochastic.
 """
 
 from __future__ import annotations

@@ -1,0 +1,79 @@
+"""Learning curve of the offline learners on a dataset's TRUE rewards (an "Oracle"): success rate per update count.
+
+Trains one learner (quick preset unless overridden) on the dataset's true per-step rewards and evaluates the acting
+policy every ``--every`` updates, counting ``info["success"]`` over ``--episodes`` episodes; one line per point, so
+a cut-off run still leaves its curve. It is the check that the offline learner can learn the task at all, and the
+measurement that sizes the quick budget.
+
+    MINARI_DATASETS_PATH=... PYTHONPATH=. python bench/oracle_curve.py --dataset risky/pointmaze-layout1-v0 \\
+        --learner codac --objective static_cvar --updates 4000 --every 500 [--entropy-alpha auto] [--compile]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import time
+
+import gymnasium as gym
+import minari
+import torch
+from reward_normalisation import rollouts
+
+import risky_envs  # noqa: F401  (registers the envs)
+from drlhf_algos.offline import PRESETS, FixedRewards, OfflineDataset, learned_policy, make_learner, train
+from drlhf_algos.preferences import from_minari
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--dataset", default="risky/pointmaze-layout1-v0")
+    parser.add_argument("--learner", default="cql", choices=("cql", "codac"))
+    parser.add_argument("--objective", default="static_cvar", choices=("expectation", "cvar", "static_cvar"))
+    parser.add_argument("--entropy-alpha", default=None, help="a number, or 'auto' (tuned); default: the preset's")
+    parser.add_argument("--compile", action="store_true")
+    parser.add_argument("--updates", type=int, default=4000)
+    parser.add_argument("--every", type=int, default=500)
+    parser.add_argument("--episodes", type=int, default=10)
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    data = from_minari(args.dataset)
+    env = gym.wrappers.FlattenObservation(minari.load_dataset(args.dataset).recover_environment())
+    dataset = OfflineDataset(
+        data.observations, data.actions, data.next_observations(), data.terminations, data.truncations
+    )
+    rewards = FixedRewards(data.privileged.rewards)
+    config = PRESETS["quick"][args.learner]
+    changes = {"compile": args.compile}
+    if args.learner == "codac":
+        changes["objective"] = args.objective
+    if args.entropy_alpha is not None:
+        changes["entropy_alpha"] = None if args.entropy_alpha == "auto" else float(args.entropy_alpha)
+    config = dataclasses.replace(config, **changes)
+    bounds = {}
+    if data.num_actions is None:
+        bounds = {"action_low": env.action_space.low, "action_high": env.action_space.high}
+    learner = make_learner(config, dataset, rewards, seed=args.seed, **bounds)
+    schedule = dataclasses.replace(PRESETS["quick"]["train"], n_updates=args.updates, checkpoint_every=args.updates)
+    print(f"{args.dataset}, true rewards: {args.learner} {changes}, batch {schedule.batch_size}, seed {args.seed}")
+    clock, last = time.perf_counter(), {}
+
+    def on_update(step, metrics):
+        last.update(metrics)
+        if step % args.every == 0:
+            rng = torch.get_rng_state()  # evaluation must not shift training's random stream
+            result = rollouts(learned_policy(learner), env, args.episodes, seed=10_000)
+            torch.set_rng_state(rng)
+            alpha = f"  alpha {metrics['entropy_alpha']:.3f}" if "entropy_alpha" in metrics else ""
+            print(
+                f"update {step:6d}: success {result['success']:.2f}  return {result['return']:+.2f}  violations "
+                f"{result['violations']:.1f}{alpha}  ({time.perf_counter() - clock:.0f} s)",
+                flush=True,
+            )
+
+    train(learner, dataset, rewards, schedule, seed=args.seed, on_update=on_update)
+
+
+if __name__ == "__main__":
+    main()
