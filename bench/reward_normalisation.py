@@ -86,7 +86,8 @@ def main():
         )
         for mode in args.modes:
             clock = time.perf_counter()
-            source, record = normalise_rewards(MeanRewards(labels.mean), mode)
+            source, normaliser = normalise_rewards(MeanRewards(labels.mean), mode)
+            record = normaliser.record()
             config = dataclasses.replace(base, reward_normalisation=mode)
             learner = make_learner(config, dataset, source, seed=seed, **bounds)
             train_offline(learner, dataset, source, train_config, seed=seed)

@@ -22,7 +22,9 @@ Modes (``CQLConfig.reward_normalisation``):
   positive, so an agent may prefer loitering near the goal to reaching it).
 - ``"none"``: the rewards as the model gives them.
 
-A constant reward array (std 0) keeps scale 1. What was applied is a plain dict (``record``) for ``result.json``.
+A constant reward array (std 0) keeps scale 1. What was applied is a plain dict (``record()``) for ``result.json``.
+Rewards the model gives after training must go through the same map: a static-CVaR policy moves its threshold by
+the rewards its critic was trained on, so its ``reward_fn`` returns ``normaliser(model_reward)``.
 """
 
 from __future__ import annotations
@@ -88,7 +90,8 @@ class NormalisedRewards:
         return self.normaliser(rewards).astype(np.float32)
 
 
-def normalise_rewards(source: RewardSource, mode: str = "cost") -> tuple[RewardSource, dict]:
-    """The source with ``mode`` fitted on its expected rewards, and the record of what was applied."""
+def normalise_rewards(source: RewardSource, mode: str = "cost") -> tuple[RewardSource, RewardNormaliser]:
+    """The source with ``mode`` fitted on its expected rewards, and the fitted normaliser: ``record()`` for
+    ``result.json``, and a callable for rewards computed later (a static-CVaR policy's online threshold updates)."""
     normaliser = fit_normaliser(source.expected, mode)
-    return (source if mode == "none" else NormalisedRewards(source, normaliser)), normaliser.record()
+    return (source if mode == "none" else NormalisedRewards(source, normaliser)), normaliser

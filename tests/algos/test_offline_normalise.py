@@ -32,17 +32,23 @@ def test_rewards_differing_by_offset_and_scale_normalise_alike(mode):
 
 def test_cost_mode_makes_every_expected_step_a_cost_with_unit_spread():
     r = np.array([0.3, 0.5, 0.9, 0.1])
-    source, record = normalise_rewards(MeanRewards(r), "cost")
+    source, normaliser = normalise_rewards(MeanRewards(r), "cost")
+    record = normaliser.record()
     assert source.expected.max() == pytest.approx(0.0) and source.expected.std() == pytest.approx(1.0, rel=1e-5)
     assert record["offset"] == pytest.approx(0.9) and record["scale"] == pytest.approx(r.std())
-    standard, record = normalise_rewards(MeanRewards(r), "standardise")
+    standard, normaliser = normalise_rewards(MeanRewards(r), "standardise")
+    record = normaliser.record()
     assert standard.expected.mean() == pytest.approx(0.0, abs=1e-6) and record["offset"] == pytest.approx(r.mean())
     json.dumps(record)  # plain data for result.json
+    # Rewards computed later (online threshold updates of a static-CVaR policy) get the same map, numpy or torch.
+    assert normaliser(np.array([0.5])) == pytest.approx(standard.expected[1:2], abs=1e-6)
+    assert normaliser(torch.tensor([0.5])).item() == pytest.approx(float(standard.expected[1]), abs=1e-6)
 
 
 def test_none_is_the_identity_and_bad_modes_name_the_field():
     source = MeanRewards(np.array([1.0, 2.0]))
-    same, record = normalise_rewards(source, "none")
+    same, normaliser = normalise_rewards(source, "none")
+    record = normaliser.record()
     assert same is source and (record["offset"], record["scale"]) == (0.0, 1.0)
     with pytest.raises(ValueError, match="reward_normalisation"):
         fit_normaliser(np.ones(3), "minmax")
@@ -54,7 +60,8 @@ def test_none_is_the_identity_and_bad_modes_name_the_field():
 def test_gaussian_samples_get_the_same_map_and_keep_the_risky_safe_contrast():
     mean, std = np.array([-1.0, 0.0, 2.0]), np.array([0.1, 3.0, 0.5])  # transition 1 is the noisy (risky) one
     raw, norm = GaussianRewards(mean, std), None
-    norm, record = normalise_rewards(raw, "cost")
+    norm, normaliser = normalise_rewards(raw, "cost")
+    record = normaliser.record()
     assert record["offset"] == pytest.approx(2.0) and record["scale"] == pytest.approx(mean.std())
     indices = np.repeat(np.arange(3), 20_000)
     draws_raw = raw(indices, np.random.default_rng(5)).reshape(3, -1)
@@ -62,7 +69,8 @@ def test_gaussian_samples_get_the_same_map_and_keep_the_risky_safe_contrast():
     assert np.allclose(draws, (draws_raw - 2.0) / mean.std(), atol=1e-5)  # the same draws, mapped
     assert np.allclose(draws.std(1), std / mean.std(), rtol=0.03)  # std scaled with the mean
     # The optimistic source is fitted on its own expected rewards (mean + k std) the same way.
-    optimistic, record = normalise_rewards(OptimisticRewards(mean, std, k=1.0), "cost")
+    optimistic, normaliser = normalise_rewards(OptimisticRewards(mean, std, k=1.0), "cost")
+    record = normaliser.record()
     assert record["offset"] == pytest.approx(3.0) and optimistic.expected.max() == pytest.approx(0.0)
 
 
