@@ -39,6 +39,8 @@ def rollouts(policy, env, episodes: int, seed: int) -> dict:
             action, _ = policy.predict(obs, episode_start=np.array([start]), deterministic=True)
             start = False
             obs, reward, terminated, truncated, info = env.step(action)
+            if hasattr(policy, "observe_reward"):  # a static-CVaR policy on true rewards moves q by them
+                policy.observe_reward(np.array([reward]))
             total, cost, done = total + reward, cost + info["cost"], terminated or truncated
         success.append(bool(info["success"]))
         returns.append(total)
