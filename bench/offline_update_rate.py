@@ -171,24 +171,30 @@ def main():
     rng = np.random.default_rng(0)
     print(f"{args.shape} shapes: {s}; 1 torch thread; torch {torch.__version__}")
     peak = matmul_peak()
-    results = {name: _measure(name, s, args, rng) for name in args.learners}
-    print(f"sgemm 2048^2 peak, 1 thread: {peak / 1e9:.1f} GFLOP/s before the runs, {matmul_peak() / 1e9:.1f} after")
-    for name, r in results.items():
-        for label, rate in r["median"].items():
-            extra = ""
-            if label in r["flops"]:
-                extra = f"  {r['flops'][label] / 1e9:.3f} GFLOP/update, {rate * r['flops'][label] / peak:.0%} of peak"
-            rounds = ", ".join(f"{x:.1f}" for x in r["rates"][label])
-            print(f"{name:7s} {label:11s} {rate:7.1f} upd/s  (rounds: {rounds}){extra}")
-        m = r["median"]
-        saved = 1 / m["eager"] - 1 / m["compiled"]
-        even = f"{r['compile_s'] / saved:.0f} updates" if saved > 0 else "never (compiled is not faster)"
-        print(f"{name:7s} first compiled update (compilation) {r['compile_s']:.1f} s; break-even after {even}")
+    print(f"sgemm 2048^2 peak, 1 thread: {peak / 1e9:.1f} GFLOP/s before the runs", flush=True)
+    results = {}
+    for name in args.learners:  # printed as each finishes, so a cut-off run still reports the learners done
+        results[name] = r = _measure(name, s, args, rng)
+        _report(name, r, peak)
+    print(f"sgemm 2048^2 peak after the runs: {matmul_peak() / 1e9:.1f} GFLOP/s")
     print("ratios against the CORL-style loop (fp32):")
     for name, r in results.items():
         m = r["median"]
         others = [label for label in m if label != "CORL-style"]
         print(f"  {name:7s} " + "  ".join(f"{label} {m[label] / m['CORL-style']:.2f}x" for label in others))
+
+
+def _report(name: str, r: dict, peak: float) -> None:
+    for label, rate in r["median"].items():
+        extra = ""
+        if label in r["flops"]:
+            extra = f"  {r['flops'][label] / 1e9:.3f} GFLOP/update, {rate * r['flops'][label] / peak:.0%} of peak"
+        rounds = ", ".join(f"{x:.1f}" for x in r["rates"][label])
+        print(f"{name:7s} {label:11s} {rate:7.1f} upd/s  (rounds: {rounds}){extra}")
+    m = r["median"]
+    saved = 1 / m["eager"] - 1 / m["compiled"]
+    even = f"{r['compile_s'] / saved:.0f} updates" if saved > 0 else "never (compiled is not faster)"
+    print(f"{name:7s} first compiled update (compilation) {r['compile_s']:.1f} s; break-even after {even}", flush=True)
 
 
 if __name__ == "__main__":
