@@ -27,8 +27,13 @@ class MethodEntry:
 PAPER_METHODS = ("RLHF", "E-RLHF", "CQL-HF", "CODAC-HF", "D-RLHF-Uniform", "D-RLHF-Neutral", "D-RLHF")
 """The paper's methods, in the order of its tables (defined in :mod:`drlhf_algos.methods`)."""
 
+ORACLE_METHODS = ("Oracle", "Oracle-CODAC")
+"""CQL and CODAC on the dataset's true rewards: the upper bound preference-learning papers report, and the check
+that the offline learners can learn the task at all (not run by default; ``--methods Oracle Oracle-CODAC ...``)."""
+
 REGISTRY: dict[str, MethodEntry] = {
-    name: MethodEntry("drlhf_algos.methods.paper:PaperMethod", (("name", name),)) for name in PAPER_METHODS
+    name: MethodEntry("drlhf_algos.methods.paper:PaperMethod", (("name", name),))
+    for name in (*PAPER_METHODS, *ORACLE_METHODS)
 }
 
 

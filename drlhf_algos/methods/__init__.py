@@ -1,4 +1,4 @@
-"""The paper's seven methods by their paper names (Tables 1 and 2, Section 6).
+"""The paper's seven methods by their paper names (Tables 1 and 2, Section 6), and two Oracle upper bounds.
 
 ================= =========================================== ============================================
 method            reward model (drlhf_algos.reward)            offline learner (drlhf_algos.offline)
@@ -10,7 +10,13 @@ CODAC-HF          Bradley-Terry MLE, causal transformer       CODAC, CVaR_0.1-di
 D-RLHF            Beta prior + MAP + distributional model     CODAC critic + static CVaR_0.1, fresh samples
 D-RLHF-Uniform    alpha = beta = 1 + MAP + distributional      CODAC critic + static CVaR_0.1, fresh samples
 D-RLHF-Neutral    Beta prior + MAP + distributional model     CODAC critic + expectation, fresh samples
+Oracle            none: the dataset's true rewards             CQL on them
+Oracle-CODAC      none: the dataset's true rewards             CODAC critic + expectation on them
 ================= =========================================== ============================================
+
+The two Oracle methods are not the paper's: they read the dataset's privileged true rewards, which no
+preference-based method may use, and give the upper bound and the check that the offline learner can learn each
+task at all. They are registered but not in the default method list.
 
 Choices where the paper is silent: RLHF (Tables 1, Gridworld/PointMaze) and CQL-HF (Table 2, Swimmer/Ant) are
 the same composition under two names, so they share one definition here and give identical rows. E-RLHF adds

@@ -21,7 +21,16 @@ from drlhf_algos.benchmark.api import LearningCurve, RunContext, RunExtras, RunO
 from drlhf_algos.benchmark.config_tree import to_plain
 from drlhf_algos.methods.presets import MethodConfig, method_config
 from drlhf_algos.methods.rollouts import OnlineRewardFn, PathRecorder, reward_map, task_geometry
-from drlhf_algos.offline import GaussianRewards, MeanRewards, OfflineDataset, learned_policy, make_learner, train
+from drlhf_algos.offline import (
+    FixedRewards,
+    GaussianRewards,
+    MeanRewards,
+    OfflineDataset,
+    learned_policy,
+    make_learner,
+    normalise_rewards,
+    train,
+)
 from drlhf_algos.preferences import PreferenceData, from_minari
 from drlhf_algos.reward import fit_reward_model, load_model, relabel, save_model
 
@@ -48,21 +57,19 @@ class PaperMethod:
         stages: dict[str, float] = {}
         clock = time.perf_counter()
         data = from_minari(spec.dataset_id)
-        model = self._reward_model(data, spec, config, context)
-        labels = relabel(model, data)
+        model, source, normaliser, labels = self._rewards(data, spec, config, context)
         stages["reward_model"] = time.perf_counter() - clock
 
         clock = time.perf_counter()
         dataset = OfflineDataset(
             data.observations, data.actions, data.next_observations(), data.terminations, data.truncations
         )
-        source = (GaussianRewards if config.sample_rewards else MeanRewards)(labels.mean, labels.std)
         env = context.make_env()
         space, geometry = env.action_space, task_geometry(env)
         env.close()
         bounds = {} if data.num_actions is not None else {"action_low": space.low, "action_high": space.high}
         learner = make_learner(config.offline, dataset, source, seed=spec.seed, **bounds)
-        acting = functools.partial(self._policy, learner, model, data.num_actions, config)
+        acting = functools.partial(self._policy, learner, model, data.num_actions, config, normaliser)
         curve = _Curve(context.workdir / "curve.json", config, acting, context, spec.seed)
         schedule = dataclasses.replace(config.train, progress=context.progress)
         train(learner, dataset, source, schedule, spec.seed, run_dir=context.workdir / "offline", on_update=curve)
@@ -77,11 +84,25 @@ class PaperMethod:
         extras = RunExtras(
             curve=LearningCurve(**curve.points),
             trajectories=paths.paths,
-            reward_map=reward_map(data, labels.mean, labels.std),
+            reward_map=None if labels is None else reward_map(data, labels.mean, labels.std),
             geometry=geometry,
             stage_seconds=stages,
+            other={} if normaliser is None else {"reward_normalisation": normaliser.record()},
         )
         return RunOutcome.from_evaluation(result, extras)
+
+    def _rewards(self, data: PreferenceData, spec: RunSpec, config: MethodConfig, context: RunContext):
+        """(model, reward source, normaliser, relabelled rewards): the learned reward, normalised as the config
+        says; or, for the Oracle methods (no reward config), the dataset's true rewards as they are."""
+        if config.reward is None:
+            if data.privileged is None or data.privileged.rewards is None:
+                raise ValueError(f"{self.name} needs the dataset's true rewards; {spec.dataset_id} records none")
+            return None, FixedRewards(data.privileged.rewards), None, None
+        model = self._reward_model(data, spec, config, context)
+        labels = relabel(model, data)
+        source = (GaussianRewards if config.sample_rewards else MeanRewards)(labels.mean, labels.std)
+        source, normaliser = normalise_rewards(source, config.offline.reward_normalisation)
+        return model, source, normaliser, labels
 
     def _reward_model(self, data: PreferenceData, spec: RunSpec, config: MethodConfig, context: RunContext):
         """Fit the reward model, or load it from the cache shared by the runs with the same reward config; a copy
@@ -94,11 +115,12 @@ class PaperMethod:
         shutil.copyfile(path, context.run_dir / REWARD_MODEL_FILE)
         return load_model(path)  # identical predictions to a later cache hit (eval mode, same weights)
 
-    def _policy(self, learner, model, num_actions: int | None, config: MethodConfig):
-        """The acting policy now; static CVaR moves its threshold by the learned rewards it was trained on."""
-        if getattr(config.offline, "objective", None) != "static_cvar":
+    def _policy(self, learner, model, num_actions: int | None, config: MethodConfig, normaliser):
+        """The acting policy now; static CVaR moves its threshold by the (normalised) learned rewards it was
+        trained on."""
+        if getattr(config.offline, "objective", None) != "static_cvar" or model is None:
             return learned_policy(learner)
-        return learned_policy(learner, reward_fn=OnlineRewardFn(model, num_actions))
+        return learned_policy(learner, reward_fn=OnlineRewardFn(model, num_actions, normaliser))
 
 
 class _Curve:

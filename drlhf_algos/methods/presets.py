@@ -40,8 +40,9 @@ class EvaluationBudget:
 class MethodConfig:
     """Everything a paper method's run depends on besides its data and seed."""
 
-    reward: BradleyTerryConfig | EnsembleConfig | DistributionalConfig
-    """Reward model; its type picks the learner (:func:`drlhf_algos.reward.fit_reward_model`)."""
+    reward: BradleyTerryConfig | EnsembleConfig | DistributionalConfig | None
+    """Reward model; its type picks the learner (:func:`drlhf_algos.reward.fit_reward_model`). None: the dataset's
+    true rewards (the Oracle methods, an upper bound that reads privileged signals)."""
     offline: CQLConfig | CODACConfig
     """Offline learner: CQL, or CODAC with its actor objective (``offline.objective``)."""
     train: TrainConfig
@@ -94,7 +95,7 @@ EVALUATION = {
 
 
 def _compose(name: str, preset: str) -> MethodConfig:
-    """The paper's composition of method ``name`` (see :mod:`drlhf_algos.methods`) at ``preset``."""
+    """The composition of method ``name`` (see :mod:`drlhf_algos.methods`) at ``preset``."""
     learners = "quick" if preset == "micro" else preset  # micro shrinks steps, not networks
     bt, dist = BRADLEY_TERRY[preset], DISTRIBUTIONAL[preset]
     codac = CODAC[learners]
@@ -110,6 +111,8 @@ def _compose(name: str, preset: str) -> MethodConfig:
             True,
         ),
         "D-RLHF-Neutral": (dist, dataclasses.replace(codac, objective="expectation"), True),
+        "Oracle": (None, CQL[learners], False),
+        "Oracle-CODAC": (None, dataclasses.replace(codac, objective="expectation"), False),
     }
     if name not in parts:
         raise ValueError(f"unknown paper method {name!r}; valid: {list(parts)}")

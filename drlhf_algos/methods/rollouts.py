@@ -16,10 +16,12 @@ class OnlineRewardFn:
     Transformers see the same context as in relabelling: windows of ``context_length`` steps starting at
     multiples of it (stride = length), so step t is scored with steps ``(t // T) * T .. t`` as context. Call
     :meth:`reset` at each episode start (:class:`~drlhf_algos.offline.StaticCVaRPolicy` does, for its ``reward_fn``).
+    ``normaliser`` maps the mean as the rewards the critic was trained on were mapped
+    (:func:`drlhf_algos.offline.normalise_rewards`), so the threshold moves on the critic's scale.
     """
 
-    def __init__(self, model, num_actions: int | None):
-        self.model, self.num_actions = model.eval(), num_actions
+    def __init__(self, model, num_actions: int | None, normaliser=None):
+        self.model, self.num_actions, self.normaliser = model.eval(), num_actions, normaliser
         self.reset()
 
     def reset(self) -> None:
@@ -44,7 +46,8 @@ class OnlineRewardFn:
         obs = torch.from_numpy(np.stack(self._obs[begin:]))[None]  # (1, t, obs_dim)
         act = torch.from_numpy(np.stack(self._actions[begin:]))[None]  # (1, t, act_dim)
         mean, _ = self.model.predict(obs, act)
-        return mean[:, -1].double().numpy()
+        reward = mean[:, -1].double().numpy()
+        return reward if self.normaliser is None else self.normaliser(reward)
 
 
 def task_geometry(env: gym.Env) -> dict | None:

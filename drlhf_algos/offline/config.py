@@ -5,6 +5,12 @@ LayerNorm, 32 quantiles, IQN cosine embedding 64, critic lr 3e-4, actor lr 3e-5,
 conservative penalty with 10 sampled actions and weight 10, Lagrange threshold 10, batch 256, 500 epochs of
 1000 updates. The paper methods' presets (``quick``, ``paper``, ``micro``) are in
 :mod:`drlhf_algos.methods.presets`.
+
+Entropy, per learner: CODAC (both presets) fixes the temperature at 0.2 and backs ``-alpha log pi`` up, as
+CODAC's risky-navigation runs do (``--entropy false``: fixed alpha 0.2, the backup always on); CQL tunes alpha
+towards ``-act_dim`` and does not back it up, as CORL's ``cql.py`` does. A tuned alpha starts at 1.0 and Adam moves
+log alpha by about ``alpha_lr`` per update, so over a quick budget it stays above 0.5: with a backup that outweighs
+rewards of order 1 per step (the normalised learned rewards), without one it only keeps CQL's actor stochastic.
 """
 
 from __future__ import annotations
@@ -42,15 +48,30 @@ class CQLConfig:
     lagrange: bool = False
     """Tune a multiplier on the penalty by dual descent so that the penalty approaches ``lagrange_threshold``."""
     lagrange_threshold: float = 10.0
-    """Target value of the penalty for the Lagrange variant."""
+    """Target value of the weighted penalty ``cql_weight * gap`` for the Lagrange variant (CQL's and CODAC's
+    ``target_action_gap``)."""
     lagrange_max: float = 100.0
     """Upper bound of the multiplier (projected after every dual step, so it can come back down)."""
     lagrange_lr: float = 3e-4
     """Adam learning rate of the log-multiplier."""
+    entropy_alpha: float | None = None
+    """SAC's entropy temperature alpha (continuous actions only): a fixed value, or None to tune it towards the
+    target entropy ``-act_dim`` from 1.0 (CORL's CQL). CQL does not back the entropy up, so alpha only keeps its
+    actor stochastic; tuned is CORL's default and kept for CQL."""
     alpha_lr: float = 3e-4
-    """Adam learning rate of SAC's log entropy temperature (continuous actions only)."""
+    """Adam learning rate of SAC's log entropy temperature when ``entropy_alpha`` is None."""
     backup_entropy: bool = False
     """Subtract ``alpha * log pi(a'|s')`` in the TD target (SAC-style soft backup)."""
+    compile: bool = False
+    """Run the update's loss computations (forward and backward) under ``torch.compile``: fewer, fused kernels for
+    the small networks here, after a one-off compilation (cached on disk by inductor for later runs). Random draws
+    inside come from inductor's generator, seeded from torch's, so a compiled run is reproducible and resumable
+    but does not repeat an eager run's numbers."""
+    reward_normalisation: str = "cost"
+    """How learned rewards are normalised before offline RL (``normalise.normalise_rewards``, applied by the caller
+    that builds the reward source): ``"cost"`` ((r - max) / std over the dataset: every expected step costs, so
+    reaching the goal beats loitering whatever offset the reward model chose), ``"standardise"`` ((r - mean) /
+    std) or ``"none"``. True rewards are not normalised."""
     bf16_matmuls: bool = False
     """Run the networks' matmuls in bfloat16 under ``torch.autocast`` (CPUs with AMX, GPU tensor cores); network
     outputs, losses, targets, weights and optimiser state stay float32. About 3 significant digits per output."""
@@ -71,6 +92,12 @@ class CQLConfig:
             ),
         )
         _check_range(self, "gamma", 0.0, 1.0)
+        if self.reward_normalisation not in ("cost", "standardise", "none"):
+            raise ValueError(
+                f"reward_normalisation must be cost, standardise or none, got {self.reward_normalisation!r}"
+            )
+        if self.entropy_alpha is not None and not self.entropy_alpha >= 0:
+            raise ValueError(f"entropy_alpha must be >= 0 or None, got {self.entropy_alpha}")
         if self.cql_weight < 0:
             raise ValueError(f"cql_weight must be >= 0, got {self.cql_weight}")
         if not self.hidden or min(self.hidden) <= 0:
@@ -85,6 +112,10 @@ class CODACConfig(CQLConfig):
     """LayerNorm after each hidden layer of the critics (CODAC default)."""
     backup_entropy: bool = True
     """Subtract ``alpha * log pi(a'|s')`` from the target quantiles, as CODAC does."""
+    entropy_alpha: float | None = 0.2
+    """Entropy temperature, fixed at 0.2 as in CODAC's risky-navigation runs (its ``--entropy false``). Tuned
+    from 1.0 (None) it stays above 0.5 for thousands of updates (Adam moves log alpha ~3e-4 per step), and the
+    backed-up ``-alpha log pi`` then outweighs rewards of order 1 per step."""
     n_quantiles: int = 32
     """Sampled fractions per state for the predicted quantiles and for the actor objective."""
     n_target_quantiles: int = 32
@@ -98,7 +129,8 @@ class CODACConfig(CQLConfig):
     """Confidence level alpha of CVaR for the ``cvar`` and ``static_cvar`` objectives."""
     threshold_range: tuple[float, float] | None = None
     """Range of the static-CVaR threshold q; offline tuples carry q ~ U(range). None: derived from the data's
-    discounted returns-to-go under the reward source's expected rewards, widened by 10% on each side."""
+    discounted returns-to-go under 16 draws of the reward source's (sampled) rewards, widened by 10% on each
+    side (``threshold_range_from_data``)."""
     n_threshold_candidates: int = 64
     """Grid size over ``threshold_range`` searched for the initial threshold at an episode's first step."""
 

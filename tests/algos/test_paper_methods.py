@@ -67,6 +67,23 @@ def test_every_paper_method_runs_and_reports_what_the_figures_need(minari_root, 
     assert len(list((tmp_path / "cache" / "reward_models").glob("*.pt"))) == 4  # BT, ensemble, D-RLHF, uniform
     policy = load_policy(tmp_path / by_method["RLHF"]["key"] / "policy.pt")  # every run saves its policy
     assert policy.predict(np.eye(63, dtype=np.float32)[10])[0] in range(4)
+    # Every method that learns from a reward model records the one normalisation applied before offline RL.
+    for result in results:
+        record = result["extra"]["reward_normalisation"]
+        assert record["mode"] == "cost" and record["scale"] > 0
+
+
+def test_oracle_methods_learn_from_the_true_rewards_and_fit_no_reward_model(minari_root, tmp_path, monkeypatch):
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(minari_root))
+    assert method_config("Oracle").reward is None and method_config("Oracle-CODAC").offline.objective == "expectation"
+    results = run_sweep([_spec(m) for m in ("Oracle", "Oracle-CODAC")], str(tmp_path), progress=False)
+    for result in results:
+        assert len(result["episode_rewards"]) == method_config("Oracle", "micro").evaluation.episodes
+        assert "reward_normalisation" not in result["extra"] and "reward_map" not in result["extra"]
+        assert not (tmp_path / result["key"] / "reward_model.pt").exists()
+    assert not (tmp_path / "cache" / "reward_models").exists()
+    with pytest.raises(ValueError, match="unknown override 'reward.steps'"):
+        run_sweep([_spec("Oracle", **{"reward.steps": 3})], str(tmp_path / "bad"), progress=False)
 
 
 @pytest.mark.slow
