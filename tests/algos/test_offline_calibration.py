@@ -12,8 +12,8 @@ from drlhf_algos.offline import (
     GaussianRewards,
     OfflineDataset,
     make_learner,
-    threshold_range_from_data,
 )
+from drlhf_algos.offline.static_cvar import threshold_range_from_data
 
 
 def _continuous_data(n=64, seed=0):
