@@ -9,7 +9,7 @@ import numpy as np
 from gymnasium import spaces
 
 from risky_envs._validation import check_choice, check_int, check_range
-from risky_envs.maps import GOAL, LAYOUTS, MOVES, RISKY, START, WALL, Layout
+from risky_envs.maps import GOAL, MAP_SETS, MOVES, RISKY, START, WALL, Layout
 
 OBSERVATION_MODES = ("discrete", "onehot", "coords")
 RENDER_MODES = ("rgb_array", "ansi")
@@ -36,10 +36,27 @@ class RiskyGridworldEnv(gym.Env):
     ## Description
     The Gridworld of Section 6.1 and Appendix C.1 of *Uncertainty-Aware Preference Alignment*: the agent
     walks from a start cell to a goal cell of a walled maze. Layouts 1, 2 and 3 follow the three maps of the
-    paper's Figure 6 (:data:`risky_envs.maps.LAYOUTS`; the paper gives no coordinates, so the maps follow
-    the figure's shape). Each has a short path that crosses the risky cells and a longer one around them::
+    paper's Figure 6 (:mod:`risky_envs.maps`; the paper gives no coordinates, so the maps follow the figure's
+    shape). Each has a short path that crosses the risky cells and a longer one around them. ``RiskyGridworld-v1``
+    (``maps="v1"``) puts an open risky *area* on the short path, where a random action leads to risky cells off
+    the path (Figure 1's "greater transition stochasticity in the bottom-right map")::
 
-        layout 1          layout 2          layout 3
+        v1 layout 1         v1 layout 2         v1 layout 3
+        ###########         ###########         ###########
+        #.........#         #G........#         #S........#
+        #.#######.#         #.#######.#         #.#######.#
+        #.#xxxxx#.#         #xxx#####.#         #.#xxxx##.#
+        #S.xxxxx.G#         #xxx#####.#         #..xxxx...#
+        ###xxxxx###         #xxx#####.#         ###xxxx##.#
+        ###########         #xxx#####.#         #####G....#
+                            #...S.....#         ###########
+                            ###########
+
+    Shortest paths (steps, risky cells on them, risky area): layout 1 risky 8 (5 of 15) / safe 14, layout 2
+    risky 9 (6 of 12) / safe 19, layout 3 risky 9 (4 of 12) / safe 17. ``RiskyGridworld-v0`` (``maps="v0"``, the
+    constructor's default) keeps the first maps, whose risky cells in layouts 1 and 2 are a walled corridor::
+
+        v0 layout 1       v0 layout 2       v0 layout 3
         #########         #########         #########
         #.......#         #G......#         #S......#
         #.#####.#         #.#####.#         #.#.###.#
@@ -49,8 +66,8 @@ class RiskyGridworldEnv(gym.Env):
         #########         ##S.....#         #####G###
                           #########         #########
 
-    ``#`` wall, ``.`` free, ``x`` risky, ``S`` start, ``G`` goal. Shortest paths (steps, risky cells on
-    them): layout 1 risky 8 (3) / safe 12, layout 2 risky 6 (4) / safe 16, layout 3 risky 9 (4) / safe 13.
+    ``#`` wall, ``.`` free, ``x`` risky, ``S`` start, ``G`` goal. v0 shortest paths: layout 1 risky 8 (3) /
+    safe 12, layout 2 risky 6 (4) / safe 16, layout 3 risky 9 (4) / safe 13.
 
     ## Action Space
     ``Discrete(4)``, the order of :data:`risky_envs.maps.MOVES`:
@@ -80,13 +97,15 @@ class RiskyGridworldEnv(gym.Env):
 
     ## Episode End
     - Termination: the agent enters the goal cell.
-    - Truncation: 50 steps (the ``TimeLimit`` of ``gym.make("RiskyGridworld-v0")``).
+    - Truncation: 50 steps (the ``TimeLimit`` of ``gym.make("RiskyGridworld-v1")``, and of v0).
 
     ## Arguments
     ```python
-    gym.make("RiskyGridworld-v0", layout=1, random_action_prob=0.1, observation_mode="discrete", render_mode=None)
+    gym.make("RiskyGridworld-v1", layout=1, random_action_prob=0.1, observation_mode="discrete", render_mode=None)
     ```
     - ``layout`` (int, 1-3): which map.
+    - ``maps`` (``"v0"`` | ``"v1"``): the map set (:data:`risky_envs.maps.MAP_SETS`); set by the env id
+      (``RiskyGridworld-v1`` registers ``maps="v1"``); the class's own default is ``"v0"``.
     - ``random_action_prob`` (float in [0, 1], paper: 0.1): probability of the random replacement action.
     - ``observation_mode`` (``"discrete"`` | ``"onehot"`` | ``"coords"``): observation form, see above.
     - ``render_mode`` (``None`` | ``"rgb_array"`` | ``"ansi"``): ``rgb_array`` draws walls grey, risky cells red,
@@ -103,6 +122,7 @@ class RiskyGridworldEnv(gym.Env):
     reset). Episode violations = the sum of ``cost`` over the steps.
 
     ## Version History
+    - v1: the ``"v1"`` maps (an open risky area on the short path); dynamics, spaces and rewards unchanged.
     - v0: Initial version.
     """
 
@@ -114,12 +134,15 @@ class RiskyGridworldEnv(gym.Env):
         random_action_prob: float = 0.1,
         observation_mode: str = "discrete",
         render_mode: str | None = None,
+        maps: str = "v0",
     ):
-        self.layout_id = check_int("layout", layout, min(LAYOUTS), max(LAYOUTS))
+        self.maps = check_choice("maps", maps, tuple(MAP_SETS))
+        layouts = MAP_SETS[self.maps]
+        self.layout_id = check_int("layout", layout, min(layouts), max(layouts))
         self.random_action_prob = check_range("random_action_prob", random_action_prob, 0.0, 1.0)
         self.observation_mode = check_choice("observation_mode", observation_mode, OBSERVATION_MODES)
         self.render_mode = check_choice("render_mode", render_mode, (None, *RENDER_MODES))
-        self.layout: Layout = LAYOUTS[self.layout_id]
+        self.layout: Layout = layouts[self.layout_id]
         self.n_rows, self.n_cols = self.layout.shape
         n_cells = self.n_rows * self.n_cols
 

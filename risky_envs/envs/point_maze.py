@@ -18,7 +18,7 @@ from gymnasium_robotics.envs.maze.maze_v4 import MazeEnv
 from gymnasium_robotics.envs.maze.point_maze import PointMazeEnv
 
 from risky_envs._validation import check_choice, check_int, check_range
-from risky_envs.maps import FREE, GOAL, LAYOUTS, RISKY, START, WALL, Layout
+from risky_envs.maps import FREE, GOAL, MAP_SETS, RISKY, START, WALL, Layout
 
 REWARD_TYPES = ("sparse", "dense")
 RENDER_MODES = ("human", "rgb_array", "depth_array")
@@ -85,7 +85,8 @@ class RiskyPointMazeEnv(PointMazeEnv, _MazeWithRiskyTiles):
 
     ## Description
     The Risky PointMaze of Section 6.2 and Appendix C.2 of *Uncertainty-Aware Preference Alignment*: the
-    Gridworld layouts (:data:`risky_envs.maps.LAYOUTS`, see ``RiskyGridworld-v0``) as continuous mazes, built and
+    Gridworld layouts (:mod:`risky_envs.maps`; ``RiskyPointMaze-v1`` the ``"v1"`` maps of ``RiskyGridworld-v1``,
+    ``RiskyPointMaze-v0`` the ``"v0"`` maps of ``RiskyGridworld-v0``) as continuous mazes, built and
     simulated by gymnasium-robotics' ``PointMazeEnv`` (its maze builder, MJCF and physics are reused unchanged).
     Each map cell is a 1 x 1 m square; cell ``(row, col)`` has its centre at
     ``x = col + 0.5 - n_cols / 2``, ``y = n_rows / 2 - row - 0.5`` (row 0 at the top, as in the map text).
@@ -118,13 +119,14 @@ class RiskyPointMazeEnv(PointMazeEnv, _MazeWithRiskyTiles):
 
     ## Episode End
     - Termination: the ball is within 0.45 of the goal centre (``continuing_task=False`` upstream).
-    - Truncation: 600 steps (the ``TimeLimit`` of ``gym.make("RiskyPointMaze-v0")``, the paper's maximum).
+    - Truncation: 600 steps (the ``TimeLimit`` of ``gym.make("RiskyPointMaze-v1")`` and v0, the paper's maximum).
 
     ## Arguments
     ```python
-    gym.make("RiskyPointMaze-v0", layout=1, noise_std=0.05, reward_type="sparse", start_noise_range=0.25)
+    gym.make("RiskyPointMaze-v1", layout=1, noise_std=0.05, reward_type="sparse", start_noise_range=0.25)
     ```
     - ``layout`` (int, 1-3): which map.
+    - ``maps`` (``"v0"`` | ``"v1"``): the map set, set by the env id; the class's own default is ``"v0"``.
     - ``noise_std`` (float in [0, 0.1], paper: 0.05): std of the transition noise in the risky regions.
     - ``reward_type`` (``"sparse"`` | ``"dense"``): see Rewards.
     - ``start_noise_range`` (float in [0, 0.4]): half-width of the uniform start noise, m.
@@ -148,6 +150,7 @@ class RiskyPointMazeEnv(PointMazeEnv, _MazeWithRiskyTiles):
     (``d <= 0.45``), always these four keys. Episode violations = the sum of ``cost`` over the steps.
 
     ## Version History
+    - v1: the ``"v1"`` maps of :mod:`risky_envs.maps` (an open risky area on the short path); physics unchanged.
     - v0: Initial version (gymnasium-robotics 1.4 ``PointMazeEnv``, i.e. PointMaze v3 physics).
     """
 
@@ -160,13 +163,16 @@ class RiskyPointMazeEnv(PointMazeEnv, _MazeWithRiskyTiles):
         reward_type: str = "sparse",
         start_noise_range: float = 0.25,
         render_mode: str | None = None,
+        maps: str = "v0",
     ):
-        self.layout_id = check_int("layout", layout, min(LAYOUTS), max(LAYOUTS))
+        self.maps = check_choice("maps", maps, tuple(MAP_SETS))
+        layouts = MAP_SETS[self.maps]
+        self.layout_id = check_int("layout", layout, min(layouts), max(layouts))
         self.noise_std = check_range("noise_std", noise_std, 0.0, MAX_NOISE_STD)
         check_choice("reward_type", reward_type, REWARD_TYPES)
         self.start_noise_range = check_range("start_noise_range", start_noise_range, 0.0, MAX_START_NOISE)
         check_choice("render_mode", render_mode, (None, *RENDER_MODES))
-        self.layout = LAYOUTS[self.layout_id]  # read by _MazeWithRiskyTiles during super().__init__
+        self.layout = layouts[self.layout_id]  # read by _MazeWithRiskyTiles during super().__init__
         super().__init__(
             maze_map=to_maze_map(self.layout),
             render_mode=render_mode,
@@ -192,6 +198,7 @@ class RiskyPointMazeEnv(PointMazeEnv, _MazeWithRiskyTiles):
             reward_type=reward_type,
             start_noise_range=start_noise_range,
             render_mode=render_mode,
+            maps=maps,
         )
 
     # ---- geometry ------------------------------------------------------------------------------------------

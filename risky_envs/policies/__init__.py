@@ -16,7 +16,9 @@ VARIANTS = ("risky", "risk_averse")
 
 _POLICIES = {
     "RiskyGridworld-v0": "risky_envs.policies.grid_planner:GridPathPolicy",
+    "RiskyGridworld-v1": "risky_envs.policies.grid_planner:GridPathPolicy",
     "RiskyPointMaze-v0": "risky_envs.policies.maze_waypoints:MazeWaypointPolicy",
+    "RiskyPointMaze-v1": "risky_envs.policies.maze_waypoints:MazeWaypointPolicy",
     "RiskySwimmer-v0": "risky_envs.policies.swimmer_gait:SwimmerGaitPolicy",
     "RiskyAnt-v0": "risky_envs.policies.ant_mpc:AntMPCPolicy",
 }

@@ -8,11 +8,11 @@ import pytest
 
 import risky_envs  # noqa: F401  (registers the envs)
 from risky_envs.envs.gridworld import OBSERVATION_MODES, RiskyGridworldEnv
-from risky_envs.maps import LAYOUTS
+from risky_envs.maps import MAP_SETS
 from risky_envs.policies import make_policy
 from risky_envs.policies.grid_planner import GridPathPolicy
 
-LAYOUT_IDS = sorted(LAYOUTS)
+CASES = [(maps, k) for maps in sorted(MAP_SETS) for k in sorted(MAP_SETS[maps])]  # (map set, layout)
 
 
 def _episode(env, policy, seed, start_cell=None) -> tuple[float, int, float, bool]:
@@ -30,10 +30,10 @@ def _episode(env, policy, seed, start_cell=None) -> tuple[float, int, float, boo
 
 
 @pytest.mark.parametrize("mode", OBSERVATION_MODES)
-@pytest.mark.parametrize("layout_id", LAYOUT_IDS)
-def test_noise_free_episodes_follow_the_two_shortest_paths(layout_id, mode):
-    layout = LAYOUTS[layout_id]
-    env = gym.make("RiskyGridworld-v0", layout=layout_id, observation_mode=mode, random_action_prob=0.0)
+@pytest.mark.parametrize(("maps", "layout_id"), CASES)
+def test_noise_free_episodes_follow_the_two_shortest_paths(maps, layout_id, mode):
+    layout = MAP_SETS[maps][layout_id]
+    env = gym.make(f"RiskyGridworld-{maps}", layout=layout_id, observation_mode=mode, random_action_prob=0.0)
     risky_path, safe_path = layout.shortest_path(avoid_risky=False), layout.shortest_path(avoid_risky=True)
     risky = _episode(env, make_policy(env, "risky", seed=0), seed=0)
     averse = _episode(env, make_policy(env, "risk_averse", seed=0), seed=0)
@@ -42,23 +42,23 @@ def test_noise_free_episodes_follow_the_two_shortest_paths(layout_id, mode):
     assert risky[1] < averse[1] and risky[2] > 0
 
 
-@pytest.mark.parametrize("layout_id", LAYOUT_IDS)
-def test_with_noise_risky_policy_still_reaches_the_goal_sooner_and_averse_never_violates(layout_id):
-    env = gym.make("RiskyGridworld-v0", layout=layout_id)
+@pytest.mark.parametrize(("maps", "layout_id"), CASES)
+def test_with_noise_risky_policy_still_reaches_the_goal_sooner_and_averse_never_violates(maps, layout_id):
+    env = gym.make(f"RiskyGridworld-{maps}", layout=layout_id)
     risky = np.array([_episode(env, make_policy(env, "risky"), seed) for seed in range(100)])
     averse = np.array([_episode(env, make_policy(env, "risk_averse"), seed) for seed in range(100)])
     assert risky[:, 3].all() and averse[:, 3].all()  # every episode terminated at the goal
     assert (risky[:, 2] > 0).all() and (averse[:, 2] == 0).all()
-    safe_steps = len(LAYOUTS[layout_id].shortest_path(avoid_risky=True)) - 1
+    safe_steps = len(MAP_SETS[maps][layout_id].shortest_path(avoid_risky=True)) - 1
     assert (averse[:, 1] == safe_steps).all() and risky[:, 1].mean() < safe_steps
     assert risky[:, 1].max() > risky[:, 1].min()  # the noise did push the risky policy off its path
 
 
-@pytest.mark.parametrize("layout_id", LAYOUT_IDS)
-def test_policies_reach_the_goal_from_every_cell_in_shortest_steps(layout_id):
+@pytest.mark.parametrize(("maps", "layout_id"), CASES)
+def test_policies_reach_the_goal_from_every_cell_in_shortest_steps(maps, layout_id):
     """From any free cell: risky takes the BFS distance; averse from a safe cell takes the risk-free distance."""
-    layout = LAYOUTS[layout_id]
-    env = RiskyGridworldEnv(layout=layout_id, random_action_prob=0.0)
+    layout = MAP_SETS[maps][layout_id]
+    env = RiskyGridworldEnv(layout=layout_id, random_action_prob=0.0, maps=maps)
     dist, safe_dist = layout.distances_to_goal(avoid_risky=False), layout.distances_to_goal(avoid_risky=True)
     risky, averse = GridPathPolicy(env, risky=True), GridPathPolicy(env, risky=False)
     for cell in np.ndindex(layout.shape):
@@ -70,8 +70,10 @@ def test_policies_reach_the_goal_from_every_cell_in_shortest_steps(layout_id):
         assert reward == 1.0 and terminated
         if safe_dist[cell] >= 0:
             assert steps == safe_dist[cell] and violations == 0.0
-        else:  # deep inside the region: the plain shortest way out
-            assert steps == dist[cell]
+        else:  # deep inside the region: the plain shortest way until a cell with a risk-free way on, then that
+            way_out = layout.shortest_path(avoid_risky=False, start=cell)
+            k = next(k for k, c in enumerate(way_out) if safe_dist[c] >= 0)
+            assert steps == k + safe_dist[way_out[k]]
 
 
 @pytest.mark.parametrize("mode", OBSERVATION_MODES)

@@ -190,7 +190,7 @@ def test_invalid_action_and_start_cell_raise_value_error():
 def test_check_env_with_rendering(render_mode):
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        check_env(gym.make("RiskyGridworld-v0", render_mode=render_mode).unwrapped)
+        check_env(gym.make("RiskyGridworld-v1", render_mode=render_mode).unwrapped)
 
 
 @pytest.mark.parametrize("layout_id", LAYOUT_IDS)

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import risky_envs  # noqa: F401  (registers the envs)
-from risky_envs.maps import FREE, LAYOUTS, RISKY, START
+from risky_envs.maps import FREE, MAP_SETS, RISKY, START
 from risky_envs.policies import make_policy
 from risky_envs.policies.maze_waypoints import MazeWaypointPolicy
 
@@ -24,9 +24,9 @@ def _episode(env: gym.Env, policy, seed: int, start_cell=None) -> tuple[bool, in
             return terminated, steps, risky_steps
 
 
-@pytest.mark.parametrize("layout", sorted(LAYOUTS))
-def test_risky_policy_crosses_the_region_and_averse_one_avoids_it(layout):
-    env = gym.make("RiskyPointMaze-v0", layout=layout)
+@pytest.mark.parametrize(("maps", "layout"), [(m, k) for m in sorted(MAP_SETS) for k in sorted(MAP_SETS[m])])
+def test_risky_policy_crosses_the_region_and_averse_one_avoids_it(maps, layout):
+    env = gym.make(f"RiskyPointMaze-{maps}", layout=layout)
     risky, averse = make_policy(env, "risky", seed=0), make_policy(env, "risk_averse", seed=0)
     assert isinstance(risky, MazeWaypointPolicy) and risky.risky and not averse.risky
     for seed in (0, 1):
@@ -38,11 +38,12 @@ def test_risky_policy_crosses_the_region_and_averse_one_avoids_it(layout):
 
 
 @pytest.mark.parametrize("variant", ["risky", "risk_averse"])
-def test_reaches_the_goal_from_every_cell(variant):
+@pytest.mark.parametrize(("maps", "layout"), [("v0", 3), ("v1", 1)])
+def test_reaches_the_goal_from_every_cell(variant, maps, layout):
     # The plan is made from whatever cell the ball is in, so a kick into another cell cannot strand it.
-    env = gym.make("RiskyPointMaze-v0", layout=3)
+    env = gym.make(f"RiskyPointMaze-{maps}", layout=layout)
     policy = make_policy(env, variant)
-    for k, cell in enumerate(LAYOUTS[3].cells(FREE, RISKY, START)):
+    for k, cell in enumerate(MAP_SETS[maps][layout].cells(FREE, RISKY, START)):
         reached, _, _ = _episode(env, policy, seed=k, start_cell=cell)
         assert reached, f"{variant} policy did not reach the goal from {cell}"
 
