@@ -127,13 +127,19 @@ def prior_concentrations(model: BetaPriorModel, data: PreferenceData, batch_size
     return np.concatenate(alphas), np.concatenate(betas)
 
 
-def fit_beta_prior(data: PreferenceData, config: BetaPriorConfig = BetaPriorConfig.QUICK, seed: int = 0):
-    """Train ``f^Beta`` by maximising the ELBo of Eq. 6 over mini-batches of pairs."""
+def fit_beta_prior(data: PreferenceData, config: BetaPriorConfig = BetaPriorConfig.QUICK, seed: int = 0, items=None):
+    """Train ``f^Beta`` by maximising the ELBo of Eq. 6 over mini-batches of pairs.
+
+    ``items`` ``(index, n)`` (:func:`~drlhf_algos.reward.items.map_items`) makes the KL count once per item rather
+    than once per unique segment, so that the optimum is the conjugate posterior of each item's pooled counts.
+    """
     torch.manual_seed(seed)
     model = BetaPriorModel(config, data.obs_dim, data.act_dim, data.segment_length)
     sampler = PairSampler(data, config.batch_size, seed)
     pair_items = data.segments.pair_items
-    appearances = np.bincount(pair_items.reshape(-1), minlength=data.segments.episodes.shape[0])
+    num_segments = data.segments.episodes.shape[0]
+    index, n = (np.arange(num_segments), num_segments) if items is None else items
+    appearances = np.bincount(index[pair_items.reshape(-1)], minlength=n)[index]  # table rows of each one's item
     generator_seed = seed
 
     def loss_fn(step):

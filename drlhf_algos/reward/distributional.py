@@ -13,20 +13,26 @@ Choices where the paper is silent or would make the variance collapse:
 - ``dist`` in Eq. 9 is the energy score (a sample estimate of the CRPS) between reparameterised model returns and the
   refined returns: ``E|X - Y| - E|X - X'| / 2``. It is a proper scoring rule, so ``sigma`` fits the spread of
   ``r^K`` instead of shrinking to zero as a squared distance would.
-- Run to convergence, Eq. 8 forgets its starting point (Theorem 4.1), so ``r^K`` would be one fixed number per
-  segment and the fitted spread would vanish. With ``posterior_sampling`` (default) each of ``target_samples``
-  refinements solves a perturbed MAP problem ("perturb-and-MAP", a Bayesian bootstrap): every pair's weight is
+- **Perturb-and-MAP is a re-interpretation of Algorithm 1's refinement, not the algorithm as printed.** Printed,
+  line 9 runs ``K`` deterministic Eq. 8 iterations from one model sample ``r^0``; Eq. 8 is a contraction towards the
+  unique MAP (Theorem 4.1), so ``r^K`` forgets ``r^0`` and the fitted spread vanishes (measured on
+  ``risky/gridworld/layout1-v1``: the spread across starts falls below 0.02 within 5 iterations, see
+  ``bench/reward_mechanism.py``). With ``posterior_sampling`` (default) each of ``target_samples`` refinements
+  instead solves a perturbed MAP problem ("perturb-and-MAP", a Bayesian bootstrap): every pair's weight is
   multiplied by an Exp(1) draw and the prior pseudo-counts are Gamma draws ``alpha~ ~ Gamma(alpha_tau)``,
   ``beta~ ~ Gamma(beta_tau)`` (so ``alpha~ / (alpha~ + beta~) ~ Beta(alpha_tau, beta_tau)``, a draw of ``phi``
-  from the prior). Segments backed by few comparisons, or by comparisons whose labels disagree, then get widely
+  from the prior). Items backed by few comparisons, or by comparisons whose labels disagree, then get widely
   spread refined returns, and so a wide learned reward distribution; consistently and often compared ones a
-  narrow one. ``posterior_sampling=False`` is the literal deterministic refinement.
-- ``pool_identical_segments`` (off by default) makes segments with bit-identical observations, actions and mask one
-  item of the MAP update: the same trajectory compared several times, the literal reading of the paper's Section 3
-  argument on discrete data, where a deterministic policy repeats its segments exactly. On continuous data segments
-  never coincide and it changes nothing. On RiskyGridworld-v0 (layout 1, quick preset, seed 0) it narrows every
-  cell's learned spread about threefold and leaves the evaluated policy unchanged (mean violations 3.38 either
-  way), so the default keeps one item per (episode, start), as the paper's Eq. 8 is written.
+  narrow one. ``posterior_sampling=False`` solves the unperturbed MAP (one number per item);
+  ``literal_refinement=True`` is the printed line 9: ``map_iterations`` plain Eq. 8 steps
+  (:func:`~drlhf_algos.reward.map_update.eq8_iterations`) from each of ``target_samples`` fresh model samples.
+- **Items** (``itemisation``, :mod:`drlhf_algos.reward.items`): by default identical segments are one MAP item on
+  discrete data (``"content"``: one trajectory compared many times, the paper's Section 3 argument) and segments
+  within ``item_radius`` (standardised RMS distance) are one item on continuous data (``"radius"``);
+  ``"segment"`` is one item per (episode, start). An item's members share the prior of its first member.
+- **Centring** (``centre_draws``, default on): each refined draw is shifted to ``sum_items r = 0``, Theorem 4.1's
+  normalisation (geometric-mean strength 1). The perturbed priors move every item of a draw by a common random
+  amount; without centring that common shift enters every segment's spread alike and hides the per-item widths.
 """
 
 from __future__ import annotations
@@ -37,10 +43,11 @@ from typing import ClassVar
 import numpy as np
 import torch
 
-from drlhf_algos.preferences import PreferenceData, gather_segments, identical_segment_classes
+from drlhf_algos.preferences import PreferenceData, gather_segments
 from drlhf_algos.reward._training import run_steps
 from drlhf_algos.reward.beta_prior import BetaPriorConfig, BetaPriorModel, fit_beta_prior, prior_concentrations
-from drlhf_algos.reward.map_update import comparisons_from_labels, map_log_strengths
+from drlhf_algos.reward.items import ITEMISATIONS, map_items
+from drlhf_algos.reward.map_update import comparisons_from_labels, eq8_iterations, map_log_strengths
 from drlhf_algos.reward.models import GaussianRewardModel, segment_returns
 from drlhf_algos.reward.networks import MLPConfig, TransformerConfig
 
@@ -81,8 +88,14 @@ class DistributionalConfig:
     """Perturb-and-MAP refinement (see module docstring); False = deterministic Eq. 8."""
     model_samples: int = 2
     """Reparameterised model returns per segment in the energy score (>= 2)."""
-    pool_identical_segments: bool = False
-    """Identical segments are one MAP item (see module docstring); False = one item per (episode, start)."""
+    literal_refinement: bool = False
+    """Algorithm 1 line 9 as printed: ``map_iterations`` plain Eq. 8 steps from each model sample, no perturbation."""
+    itemisation: str = "auto"
+    """MAP items: "auto", "content", "radius" or "segment" (:mod:`drlhf_algos.reward.items`)."""
+    item_radius: float = 0.1
+    """Standardised RMS distance within which segments are one item (``itemisation == "radius"``)."""
+    centre_draws: bool = True
+    """Shift each refined draw to sum 0 over the items (Theorem 4.1's normalisation)."""
 
     QUICK: ClassVar[DistributionalConfig]
     PAPER: ClassVar[DistributionalConfig]
@@ -90,6 +103,8 @@ class DistributionalConfig:
     def __post_init__(self):
         if self.prior not in ("beta", "uniform"):
             raise ValueError(f"prior: expected 'beta' or 'uniform', got {self.prior!r}")
+        if self.itemisation not in ITEMISATIONS:
+            raise ValueError(f"itemisation: expected one of {ITEMISATIONS}, got {self.itemisation!r}")
         if self.model_samples < 2:
             raise ValueError(f"model_samples: need >= 2 for the energy score, got {self.model_samples}")
 
@@ -124,45 +139,44 @@ def _sampled_returns(model: GaussianRewardModel, data: PreferenceData, batch_siz
     return np.concatenate(out)
 
 
-def refined_returns(
-    data, alpha, beta, init, config: DistributionalConfig, rng: np.random.Generator, classes=None
-) -> np.ndarray:
-    """(target_samples, S) refined segment returns r^K from starting returns ``init`` (S,).
-
-    ``classes``, a pair ``(index, n)`` from :func:`identical_segment_classes`, makes each class one MAP item; its
-    members are identical, so they share alpha and beta (the first member's are taken) and start from their mean.
-    """
-    pair_items = data.segments.pair_items
-    if classes is None:
-        index, n = np.arange(init.shape[0]), init.shape[0]
-    else:
-        index, n = classes
+def _item_problem(data, alpha, beta, index, n):
+    """Per-item prior (first member's) and the weighted comparisons between distinct items."""
     first = np.zeros(n, np.int64)
-    first[index[::-1]] = np.arange(index.size)[::-1]  # first member of each class
-    alpha, beta = np.asarray(alpha)[first], np.asarray(beta)[first]
-    start = np.bincount(index, init, n) / np.bincount(index, minlength=n)
-    pair_items = index[pair_items]
-    distinct = pair_items[:, 0] != pair_items[:, 1]  # a segment compared with itself carries no information
-    pair_items, labels = pair_items[distinct], data.labels[distinct]
-    winners, losers, weights = comparisons_from_labels(pair_items[:, 0], pair_items[:, 1], labels)
-    out = np.empty((config.target_samples, n))
-    for s in range(config.target_samples):
-        w, a, b = weights, alpha, beta
-        if config.posterior_sampling:
-            w = weights * np.tile(rng.exponential(size=labels.size), 2)  # one draw per pair, both sides
-            a = np.maximum(rng.gamma(alpha), 1e-12)
-            b = np.maximum(rng.gamma(beta), 1e-12)
-        out[s] = map_log_strengths(
-            winners,
-            losers,
-            w,
-            a,
-            b,
-            num_items=n,
-            init=start,
-            tol=config.map_tolerance,
-            max_iterations=config.map_iterations,
-        ).log_strengths
+    first[index[::-1]] = np.arange(index.size)[::-1]  # first member of each item
+    pair_items = index[data.segments.pair_items]
+    distinct = pair_items[:, 0] != pair_items[:, 1]  # an item compared with itself carries no information
+    comparisons = comparisons_from_labels(pair_items[distinct, 0], pair_items[distinct, 1], data.labels[distinct])
+    return np.asarray(alpha)[first], np.asarray(beta)[first], comparisons, int(distinct.sum())
+
+
+def refined_returns(
+    data, alpha, beta, init, config: DistributionalConfig, rng: np.random.Generator, items=None
+) -> np.ndarray:
+    """(target_samples, S) refined segment returns r^K from starting returns ``init``, (S,) or (target_samples, S).
+
+    ``items``, a pair ``(index, n)`` from :func:`~drlhf_algos.reward.items.map_items`, makes each item one unknown of
+    the MAP update; its members share alpha and beta (the first member's) and start from their mean. Default: one
+    item per unique segment.
+    """
+    init = np.asarray(init, dtype=np.float64)
+    index, n = (np.arange(init.shape[-1]), init.shape[-1]) if items is None else items
+    alpha, beta, (winners, losers, weights), num_pairs = _item_problem(data, alpha, beta, index, n)
+    starts = np.broadcast_to(init, (config.target_samples, init.shape[-1]))
+    starts = np.stack([np.bincount(index, row, n) / np.bincount(index, minlength=n) for row in starts])
+    if config.literal_refinement:
+        out = eq8_iterations(winners, losers, weights, alpha, beta, starts, config.map_iterations, num_items=n)
+    else:
+        out = np.empty((config.target_samples, n))
+        for s in range(config.target_samples):
+            w, a, b = weights, alpha, beta
+            if config.posterior_sampling:
+                w = weights * np.tile(rng.exponential(size=num_pairs), 2)  # one draw per pair, both sides
+                a = np.maximum(rng.gamma(alpha), 1e-12)
+                b = np.maximum(rng.gamma(beta), 1e-12)
+            solve = dict(num_items=n, init=starts[s], tol=config.map_tolerance, max_iterations=config.map_iterations)
+            out[s] = map_log_strengths(winners, losers, w, a, b, **solve).log_strengths
+    if config.centre_draws:
+        out -= out.mean(axis=1, keepdims=True)
     return out[:, index]
 
 
@@ -174,36 +188,38 @@ def fit_distributional(
 ) -> GaussianRewardModel:
     """Algorithm 1 lines 4-12: fit the Beta prior (unless given or uniform), then the distributional reward model.
 
-    The returned model carries ``prior_alpha``, ``prior_beta`` (per unique segment of ``data``) and ``losses``.
+    The returned model carries ``prior_alpha``, ``prior_beta`` (per unique segment of ``data``), ``items`` (the
+    ``(index, n)`` itemisation used) and ``losses``.
     """
     if data.num_pairs == 0:
         raise ValueError("data has no preference pairs")
     num_items = data.segments.episodes.shape[0]
+    items = map_items(data, config.itemisation, config.item_radius)
     if config.prior == "beta":
-        prior_model = prior_model or fit_beta_prior(data, config.beta_prior, seed)
+        prior_model = prior_model or fit_beta_prior(data, config.beta_prior, seed, items)
         alpha, beta = prior_concentrations(prior_model, data)
     else:
         alpha, beta = np.ones(num_items), np.ones(num_items)
     torch.manual_seed(seed)
     model = GaussianRewardModel(config, data.obs_dim, data.act_dim, data.segment_length)
     rng = np.random.default_rng(seed)
-    classes = identical_segment_classes(data) if config.pool_identical_segments else None
     state = {}
 
     def loss_fn(step):
         if step % config.refine_every == 0:
-            init = _sampled_returns(model.eval(), data)
+            draws = config.target_samples if config.literal_refinement else 1
+            init = np.stack([_sampled_returns(model.eval(), data) for _ in range(draws)])
             model.train()
             state["targets"] = torch.from_numpy(
-                refined_returns(data, alpha, beta, init, config, rng, classes).astype(np.float32)
+                refined_returns(data, alpha, beta, init, config, rng, items).astype(np.float32)
             )
-        items = rng.choice(num_items, size=min(config.batch_size, num_items), replace=False)
-        seg = gather_segments(data, items)
+        batch = rng.choice(num_items, size=min(config.batch_size, num_items), replace=False)
+        seg = gather_segments(data, batch)
         rewards = model.sample(seg.observations, seg.actions, config.model_samples)  # (m, B, T) reparameterised
         returns = segment_returns(rewards, seg.mask, config.discount)
-        return energy_score(returns, state["targets"][:, items])
+        return energy_score(returns, state["targets"][:, batch])
 
     model.train()
     model.losses = run_steps(model.parameters(), loss_fn, config.steps, config.learning_rate, config.weight_decay)
-    model.prior_alpha, model.prior_beta = alpha, beta
+    model.prior_alpha, model.prior_beta, model.items = alpha, beta, items
     return model.eval()

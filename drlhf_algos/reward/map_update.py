@@ -33,7 +33,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-__all__ = ["MapResult", "comparisons_from_labels", "log_posterior", "map_log_strengths"]
+__all__ = ["MapResult", "comparisons_from_labels", "eq8_iterations", "log_posterior", "map_log_strengths"]
 
 
 class MapResult(NamedTuple):
@@ -251,3 +251,21 @@ def map_log_strengths(
         if change < tol:
             break
     return MapResult(r, iteration, bool(change < tol), change)
+
+
+def eq8_iterations(winners, losers, weights, alpha, beta, init, iterations: int, *, num_items: int | None = None):
+    """Exactly ``iterations`` plain Jacobi steps of Eq. 8 from ``init`` (Algorithm 1 line 9 as printed).
+
+    No step check and no component shift (unlike :func:`map_log_strengths`): the literal refinement, for measuring
+    how fast it forgets its start. ``init`` is (num_items,) or (D, num_items) for D starts at once.
+    """
+    init = np.asarray(init, dtype=np.float64)
+    num_items = init.shape[-1] if num_items is None else num_items
+    winners, losers, weights, alpha, beta = _validate(winners, losers, weights, alpha, beta, num_items)
+    post = _Posterior(winners, losers, weights, alpha, beta, num_items)
+    rows = np.array(init.reshape(-1, num_items))
+    for row in rows:
+        for _ in range(iterations):
+            _, log_wins, log_losses = post.comparisons(row)
+            row += post.direction(row, log_wins, log_losses)
+    return rows.reshape(init.shape)
