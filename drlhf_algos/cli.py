@@ -1,4 +1,5 @@
-"""The ``drlhf`` command line: ``train`` one run, ``bench`` a matrix of envs x methods x seeds, ``report``."""
+"""The ``drlhf`` command line: ``train`` one run, ``bench`` a matrix of envs x methods x seeds, ``report``,
+``diagnose`` a dataset's (and a reward model's) calibration."""
 
 from __future__ import annotations
 
@@ -70,6 +71,33 @@ def _methods(args) -> int:
     return 0
 
 
+def _diagnose(args) -> int:
+    """``drlhf diagnose DATASET [--reward-model PATH]``: per-item evidence vs spread, as JSON and PNG."""
+    from drlhf_algos.preferences import from_minari, from_npz
+    from drlhf_algos.reward import load_model
+    from drlhf_algos.reward.diagnostics import diagnose, write_diagnostic
+
+    data = from_npz(args.dataset) if args.dataset.endswith(".npz") else from_minari(args.dataset)
+    model = load_model(args.reward_model) if args.reward_model else None
+    diagnostic = diagnose(data, model, itemisation=args.itemisation, item_radius=args.item_radius)
+    json_path, png_path = write_diagnostic(diagnostic, args.out)
+    print(json.dumps(diagnostic.summary(), indent=1))
+    print(f"wrote {json_path} and {png_path}")
+    return 0
+
+
+def _add_diagnose_parser(sub) -> None:
+    from drlhf_algos.reward.items import ITEMISATIONS
+
+    diag = sub.add_parser("diagnose", help="calibration: comparisons, label disagreement and spread per MAP item")
+    diag.add_argument("dataset", help="Minari dataset id with a preference table, or a .npz preference file")
+    diag.add_argument("--reward-model", help="saved reward model (drlhf_algos.reward.save_model) to diagnose")
+    diag.add_argument("--itemisation", choices=ITEMISATIONS, default="auto", help="MAP items (default: auto)")
+    diag.add_argument("--item-radius", type=float, default=0.1, help="radius of the 'radius' itemisation")
+    diag.add_argument("--out", default="diagnostic", help="folder for diagnostic.json and diagnostic.png")
+    diag.set_defaults(func=_diagnose)
+
+
 def _add_run_arguments(parser: argparse.ArgumentParser, many: bool) -> None:
     env_help = f"suite envs (default: RiskyGridworld-v0); valid: {', '.join(sorted(SUITE))}"
     if many:
@@ -106,6 +134,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_report_arguments(report)
     report.set_defaults(func=_report)
     sub.add_parser("methods", help="list the registered methods").set_defaults(func=_methods)
+    _add_diagnose_parser(sub)
     return parser
 
 

@@ -23,7 +23,6 @@ import numpy as np
 import torch
 from torch import nn
 from torch.distributions import Beta
-from torch.nn import functional as F
 
 from drlhf_algos.preferences import PairSampler, PreferenceData, gather_segments
 from drlhf_algos.reward._training import run_steps
@@ -53,7 +52,7 @@ class BetaPriorConfig:
     elbo_samples: int = 8
     """Beta.rsample draws per segment for E_q log phi; 0 uses the closed form."""
     min_concentration: float = 1e-3
-    """Floor added to softplus outputs so alpha, beta > 0."""
+    """Floor added to the concentrations so alpha, beta > 0."""
 
     QUICK: ClassVar[BetaPriorConfig]
     PAPER: ClassVar[BetaPriorConfig]
@@ -61,7 +60,7 @@ class BetaPriorConfig:
 
 BetaPriorConfig.QUICK = BetaPriorConfig(
     network=TransformerConfig(d_model=32, num_heads=2, num_layers=1, feedforward_dim=64, dropout=0.0),
-    steps=300,
+    steps=2000,  # 300 left alpha + beta near its initial value for every item (see BetaPriorModel)
     batch_size=32,
     learning_rate=1e-3,
 )
@@ -96,8 +95,19 @@ def beta_elbo(alpha, beta, wins, losses, kl_weight, alpha0, beta0, num_samples: 
     return wins * log_phi + losses * log_not_phi - kl_weight * beta_kl(alpha, beta, alpha0, beta0)
 
 
+LOG_CONCENTRATION_RANGE = (-10.0, 10.0)
+"""Clamp of the log-concentrations (alpha, beta in about [4.5e-5, 2.2e4])."""
+
+
 class BetaPriorModel(nn.Module):
-    """``f^Beta``: per-step encoder outputs averaged over a segment's real steps, then softplus -> (alpha, beta)."""
+    """``f^Beta``: per-step encoder outputs averaged over a segment's real steps, then exp -> (alpha, beta).
+
+    The outputs are log-concentrations: an item compared hundreds of times has a conjugate ``alpha + beta`` in the
+    hundreds, which a softplus (linear) head reaches only after very long training; measured on
+    ``risky/gridworld/layout1-v1`` with the quick network, a softplus head gave ``alpha + beta`` = 14 for every item
+    after 300 steps and 25-29 after 1000 (conjugate: 11 to 876), the log head 15-300 after 2000 steps, ordered as the
+    counts (``bench/reward_mechanism.py``).
+    """
 
     def __init__(self, config: BetaPriorConfig, obs_dim: int, act_dim: int, context_length: int | None = None):
         super().__init__()
@@ -109,7 +119,7 @@ class BetaPriorModel(nn.Module):
         out = self.network(observations, actions)  # (B, T, 2)
         weights = mask.unsqueeze(-1).to(out.dtype)
         pooled = (out * weights).sum(1) / weights.sum(1).clamp_min(1.0)
-        conc = F.softplus(pooled) + self.config.min_concentration
+        conc = torch.exp(pooled.clamp(*LOG_CONCENTRATION_RANGE)) + self.config.min_concentration
         return conc[:, 0], conc[:, 1]
 
 
