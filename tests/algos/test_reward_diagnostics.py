@@ -1,0 +1,90 @@
+"""The calibration diagnostic: known counts and disagreements, their correlations, regions, files and the CLI."""
+
+import json
+
+import numpy as np
+import torch
+
+from drlhf_algos.preferences import PreferenceData, PrivilegedSignals, save_npz
+from drlhf_algos.reward.diagnostics import diagnose, item_evidence, write_diagnostic
+from drlhf_algos.reward.items import map_items
+from drlhf_algos.reward.models import RewardModel
+from drlhf_algos.reward.networks import MLPConfig
+
+
+def _known_counts(costs=None):
+    """Item 0 is the reference; item k (1..10) is compared k times with it and always wins (one-step episodes)."""
+    pairs = [(k, 0) for k in range(1, 11) for _ in range(k)]
+    m, n = len(pairs), 11
+    return PreferenceData(
+        observations=np.eye(n, dtype=np.float32),
+        actions=np.zeros(n, np.int64),
+        episode_lengths=np.ones(n, np.int64),
+        terminations=np.ones(n, bool),
+        truncations=np.zeros(n, bool),
+        pair_episodes=np.array(pairs, np.int64),
+        pair_starts=np.zeros((m, 2), np.int64),
+        segment_length=1,
+        labels=np.ones(m),
+        annotators=np.zeros(m, np.int64),
+        num_actions=1,
+        privileged=None if costs is None else PrivilegedSignals(costs=np.asarray(costs, float)),
+    )
+
+
+def test_counts_disagreement_and_the_count_spread_correlation_on_known_counts():
+    data = _known_counts()
+    diagnostic = diagnose(data, draws=400)
+    np.testing.assert_array_equal(diagnostic.count, [55, *range(1, 11)])  # items in episode order
+    np.testing.assert_array_equal(diagnostic.disagreement, np.zeros(11))  # every label agrees
+    rho = diagnostic.correlations
+    assert rho["count~posterior_std"] < -0.9  # compared more often -> narrower posterior
+    assert np.isnan(rho["count~disagreement"])  # disagreement is constant: no rank correlation
+
+
+def test_disagreement_is_one_for_an_even_split_and_zero_for_agreement():
+    data = _known_counts()
+    labels = data.labels.copy()
+    rows = np.flatnonzero(data.pair_episodes[:, 0] == 10)
+    labels[rows[:5]] = 0.0  # item 10 wins 5 of its 10
+    labels[np.flatnonzero(data.pair_episodes[:, 0] == 4)] = 0.5  # item 4: all ties
+    index, n = map_items(PreferenceData(**{**data.__dict__, "labels": labels}), "content")
+    count, disagreement = item_evidence(PreferenceData(**{**data.__dict__, "labels": labels}), index, n)
+    by_episode = disagreement[index]
+    assert by_episode[10] == 1.0 and by_episode[4] == 1.0 and by_episode[3] == 0.0
+    assert by_episode[0] == 1.0 - abs(2 * (5 + 2) / 55 - 1)  # the reference wins 5 + 4 * 1/2 of 55
+
+
+class _ObservationReward(RewardModel):
+    """mean = 2 * obs[0] + 1, std = 0.5 + obs[1]: a fixed model with known outputs."""
+
+    def __init__(self):
+        super().__init__(type("C", (), {"network": MLPConfig()})(), 11, 1, None)
+
+    def predict(self, observations, actions):
+        return 2 * observations[..., 0] + 1, 0.5 + observations[..., 1]
+
+
+def test_regions_use_per_step_costs_and_model_spread_is_the_return_std():
+    costs = np.zeros(11)
+    costs[[0, 1]] = 1.0  # episodes 0 (obs e0) and 1 (obs e1) are risky
+    diagnostic = diagnose(_known_counts(costs), _ObservationReward(), draws=8)
+    risky, safe = diagnostic.regions["risky"], diagnostic.regions["safe"]
+    assert risky["transitions"] == 2 and safe["transitions"] == 9
+    np.testing.assert_allclose([risky["reward_mean"], risky["reward_std"]], [2.0, 1.0])  # (3 + 1) / 2, (0.5 + 1.5) / 2
+    np.testing.assert_allclose([safe["reward_mean"], safe["reward_std"]], [1.0, 0.5])
+    np.testing.assert_allclose(np.sort(diagnostic.model_std), [0.5] * 10 + [1.5])
+
+
+def test_files_are_written_and_the_cli_runs(tmp_path, capsys):
+    from drlhf_algos.cli import main
+
+    json_path, png_path = write_diagnostic(diagnose(_known_counts(), draws=8), tmp_path / "a")
+    assert json.loads(json_path.read_text())["num_items"] == 11
+    assert png_path.read_bytes()[:4] == b"\x89PNG"
+    assert sorted(p.name for p in (tmp_path / "a").iterdir()) == ["diagnostic.json", "diagnostic.png"]  # no temps
+    save_npz(_known_counts(), tmp_path / "data.npz")
+    torch.set_num_threads(1)
+    assert main(["diagnose", str(tmp_path / "data.npz"), "--out", str(tmp_path / "b")]) == 0
+    assert '"count~posterior_std"' in capsys.readouterr().out
+    assert (tmp_path / "b" / "diagnostic.png").exists()
