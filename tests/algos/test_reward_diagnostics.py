@@ -12,8 +12,11 @@ from drlhf_algos.reward.models import RewardModel
 from drlhf_algos.reward.networks import MLPConfig
 
 
-def _known_counts(costs=None):
-    """Item 0 is the reference; item k (1..10) is compared k times with it and always wins (one-step episodes)."""
+def _known_counts(costs=None, label=0.5):
+    """Item 0 is the reference; item k (1..10) is compared k times with it, each label ``label`` (one-step episodes).
+
+    With ties (0.5) the evidence on item k is k/2 wins and k/2 losses, so its posterior narrows with k; with unanimous
+    wins it would not (the log-odds of Beta(1 + k, 1) keep a spread of order 1 however large k is)."""
     pairs = [(k, 0) for k in range(1, 11) for _ in range(k)]
     m, n = len(pairs), 11
     return PreferenceData(
@@ -25,7 +28,7 @@ def _known_counts(costs=None):
         pair_episodes=np.array(pairs, np.int64),
         pair_starts=np.zeros((m, 2), np.int64),
         segment_length=1,
-        labels=np.ones(m),
+        labels=np.full(m, label),
         annotators=np.zeros(m, np.int64),
         num_actions=1,
         privileged=None if costs is None else PrivilegedSignals(costs=np.asarray(costs, float)),
@@ -36,14 +39,14 @@ def test_counts_disagreement_and_the_count_spread_correlation_on_known_counts():
     data = _known_counts()
     diagnostic = diagnose(data, draws=400)
     np.testing.assert_array_equal(diagnostic.count, [55, *range(1, 11)])  # items in episode order
-    np.testing.assert_array_equal(diagnostic.disagreement, np.zeros(11))  # every label agrees
+    np.testing.assert_array_equal(diagnostic.disagreement, np.ones(11))  # every label a tie: an even split
     rho = diagnostic.correlations
     assert rho["count~posterior_std"] < -0.9  # compared more often -> narrower posterior
     assert np.isnan(rho["count~disagreement"])  # disagreement is constant: no rank correlation
 
 
 def test_disagreement_is_one_for_an_even_split_and_zero_for_agreement():
-    data = _known_counts()
+    data = _known_counts(label=1.0)
     labels = data.labels.copy()
     rows = np.flatnonzero(data.pair_episodes[:, 0] == 10)
     labels[rows[:5]] = 0.0  # item 10 wins 5 of its 10
