@@ -185,4 +185,3 @@ LAYOUTS_V1: dict[int, Layout] = {k: _parse(v) for k, v in _LAYOUT_TEXT_V1.items(
 """The ``"v1"`` maps (``RiskyGridworld-v1``, ``RiskyPointMaze-v1``): an open risky area on the short path."""
 MAP_SETS: dict[str, dict[int, Layout]] = {"v0": LAYOUTS, "v1": LAYOUTS_V1}
 """Map set name -> layouts; the envs take it as ``maps``."""
-
