@@ -53,19 +53,31 @@ def segment_features(data: PreferenceData, batch_size: int = 1024) -> np.ndarray
     return (steps / scale).reshape(num_items, -1) / np.sqrt(steps.shape[1] * steps.shape[2])
 
 
+def _neighbours(features: np.ndarray, radius: float, block: int = 1024) -> list[np.ndarray]:
+    """For every row, the rows within ``radius`` (itself included): candidates by blocked float32 matrix products
+    with a margin for rounding, then checked exactly in float64."""
+    x = features.astype(np.float32)
+    squared = np.einsum("ij,ij->i", x, x)
+    out = []
+    for begin in range(0, x.shape[0], block):
+        rows = slice(begin, begin + block)
+        dist2 = squared[rows, None] + squared[None, :] - 2.0 * (x[rows] @ x.T)
+        slack = 1e-4 * (squared[rows, None] + squared[None, :] + 1.0)
+        for k, row in enumerate(dist2 <= radius**2 + slack):
+            near = np.flatnonzero(row)
+            exact = ((features[near] - features[begin + k]) ** 2).sum(1)
+            out.append(near[exact <= radius**2])
+    return out
+
+
 def _leader_clusters(features: np.ndarray, radius: float) -> tuple[np.ndarray, int]:
     """Greedy leader clustering: the first unassigned row leads and takes every unassigned row within ``radius``."""
     index = np.full(features.shape[0], -1, np.int64)
-    squared = np.einsum("ij,ij->i", features, features)
     n = 0
-    for leader in range(features.shape[0]):
-        if index[leader] >= 0:
-            continue
-        open_rows = np.flatnonzero(index < 0)
-        dist2 = squared[open_rows] + squared[leader] - 2.0 * features[open_rows] @ features[leader]
-        index[open_rows[dist2 <= radius**2 + 1e-12]] = n
-        index[leader] = n
-        n += 1
+    for leader, near in enumerate(_neighbours(features, radius)):
+        if index[leader] < 0:
+            index[near[index[near] < 0]] = n
+            n += 1
     return index, n
 
 
