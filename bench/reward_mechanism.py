@@ -1,0 +1,246 @@
+"""The paper's reward-side mechanism, measured on the Gridworld datasets (Figure 1, Section 6.1, Appendix D.1).
+
+Parts (``--parts``, default all), each printed as a Markdown table and written to ``--out``:
+
+- ``evidence``: per item class (safe, nominal risky = the noise-free risky trajectory, noisy risky), the number of
+  MAP items, comparisons per item and the perturb-and-MAP posterior std under the uniform prior, per itemisation.
+- ``prior``: alpha + beta of the Beta-prior network (quick preset) against the conjugate per-item count
+  ``alpha_0 + beta_0 + comparisons`` (medians per class).
+- ``literal``: spread across 16 starts ``r^0 ~ N(0, 1)`` after K plain Eq. 8 iterations (Algorithm 1 line 9 as
+  printed), beside the perturb-and-MAP spread, both under the quick Beta prior.
+- ``ablation``: D-RLHF (quick preset) fitted under one change at a time from the default (content items, centred
+  draws, Beta prior with 2000 steps, segment length 8) on each layout, ``--seeds`` seeds: per-path mean, std and
+  Monte-Carlo CVaR_0.1 (20000 draws) of the sampled return on the nominal risky and the safe path, and the mean of
+  ``mu_t`` and ``sigma_t`` over risky and safe transitions (cost of the state a step leads to).
+
+Run (about 30 min on one core for the ablation)::
+
+    MINARI_DATASETS_PATH=/tmp/minari PYTHONPATH=. python bench/reward_mechanism.py --out results/reward-mechanism
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import dataclasses
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from drlhf_algos.preferences import from_minari
+from drlhf_algos.reward import BetaPriorConfig, DistributionalConfig, fit_distributional, relabel
+from drlhf_algos.reward.beta_prior import fit_beta_prior, prior_concentrations
+from drlhf_algos.reward.diagnostics import item_evidence
+from drlhf_algos.reward.distributional import _item_problem, refined_returns
+from drlhf_algos.reward.items import map_items
+from drlhf_algos.reward.map_update import eq8_iterations
+
+LAYOUTS = {"v1-1": "risky/gridworld/layout1-v1", "v1-2": "risky/gridworld/layout2-v1",
+           "v1-3": "risky/gridworld/layout3-v1", "v0-1": "risky/gridworld-layout1-v0"}  # fmt: skip
+CLASSES = ("safe", "nominal", "noisy")
+
+
+def dataset(layout: str, segment_length: int = 8):
+    """Preference data of a layout (built from its recipe if missing; another segment length under its own id)."""
+    import minari
+
+    from risky_envs.datasets import build
+    from risky_envs.datasets.recipe import load_recipe
+
+    recipe = load_recipe(LAYOUTS[layout])
+    if segment_length != recipe.segment_length:
+        name, version = recipe.dataset_id.rsplit("-v", 1)
+        recipe = dataclasses.replace(
+            recipe, dataset_id=f"{name}-seg{segment_length}-v{version}", segment_length=segment_length
+        )
+    if recipe.dataset_id not in minari.list_local_datasets():
+        build(recipe)
+    return from_minari(recipe.dataset_id)
+
+
+def episode_classes(data) -> np.ndarray:
+    """0 safe, 1 nominal risky, 2 noisy risky per episode (the first half of the episodes is the risky policy's)."""
+    risky = np.arange(data.num_episodes) < data.num_episodes // 2
+    o = data.episode_offsets
+    keys = [
+        data.observations[o[e] : o[e + 1]].tobytes() + data.actions[o[e] : o[e + 1]].tobytes()
+        for e in range(data.num_episodes)
+    ]
+    nominal_key = collections.Counter(k for k, r in zip(keys, risky, strict=True) if r).most_common(1)[0][0]
+    nominal = np.array([k == nominal_key for k in keys])
+    return np.where(~risky, 0, np.where(nominal, 1, 2))
+
+
+def _first_members(index, n):
+    first = np.zeros(n, np.int64)
+    first[index[::-1]] = np.arange(index.size)[::-1]
+    return first
+
+
+def part_evidence(rows, layout):
+    data = dataset(layout)
+    cls = episode_classes(data)[data.segments.episodes]
+    for rule in ("segment", "content"):
+        index, n = map_items(data, rule)
+        count, _ = item_evidence(data, index, n)
+        ones = np.ones(index.size)
+        config = DistributionalConfig(target_samples=64, map_iterations=1000)
+        draws = refined_returns(data, ones, ones, np.zeros(index.size), config, np.random.default_rng(0), (index, n))
+        first = _first_members(index, n)
+        std, item_cls = draws[:, first].std(0), cls[first]
+        for c, name in enumerate(CLASSES):
+            m = item_cls == c
+            rows.append({"layout": layout, "items": rule, "class": name, "n_items": int(m.sum()),
+                         "comparisons_per_item": round(float(count[m].mean()), 1),
+                         "posterior_std_median": round(float(np.median(std[m])), 2)})  # fmt: skip
+
+
+def part_prior(rows, layout):
+    data = dataset(layout)
+    cls = episode_classes(data)[data.segments.episodes]
+    items = map_items(data, "content")
+    count, _ = item_evidence(data, *items)
+    conjugate = (2.0 + count)[items[0]]
+    for steps in (300, BetaPriorConfig.QUICK.steps):
+        start = time.perf_counter()
+        model = fit_beta_prior(data, dataclasses.replace(BetaPriorConfig.QUICK, steps=steps), 0, items)
+        alpha, beta = prior_concentrations(model, data)
+        row = {"layout": layout, "prior_steps": steps, "fit_s": round(time.perf_counter() - start, 1)}
+        for c, name in enumerate(CLASSES):
+            row[f"{name} a+b / conjugate"] = (
+                f"{np.median((alpha + beta)[cls == c]):.1f} / {np.median(conjugate[cls == c]):.1f}"
+            )
+        rows.append(row)
+
+
+def part_literal(rows, layout):
+    data = dataset(layout)
+    cls = episode_classes(data)[data.segments.episodes]
+    index, n = map_items(data, "content")
+    first = _first_members(index, n)
+    model = fit_beta_prior(data, BetaPriorConfig.QUICK, 0, (index, n))
+    alpha_s, beta_s = prior_concentrations(model, data)
+    alpha, beta, (winners, losers, weights), _ = _item_problem(data, alpha_s, beta_s, index, n)
+    starts = np.random.default_rng(0).normal(size=(16, n))
+    perturbed = refined_returns(data, alpha_s, beta_s, np.zeros(index.size), DistributionalConfig(target_samples=16),
+                                np.random.default_rng(0), (index, n))[:, first]  # fmt: skip
+    spreads = {
+        f"K={k}": eq8_iterations(winners, losers, weights, alpha, beta, starts, k).std(0) for k in (0, 1, 2, 5, 10)
+    }
+    spreads["perturb-and-MAP"] = perturbed.std(0)
+    for c, name in enumerate(CLASSES):
+        m = cls[first] == c
+        rows.append(
+            {"layout": layout, "class": name, **{k: round(float(np.median(v[m])), 3) for k, v in spreads.items()}}
+        )
+
+
+def _path_return(labels, data, episode, rng):
+    steps = slice(data.episode_offsets[episode], data.episode_offsets[episode + 1])
+    draws = (labels.mean[steps] + labels.std[steps] * rng.standard_normal((20000, steps.stop - steps.start))).sum(1)
+    tail = np.sort(draws)[: len(draws) // 10]
+    return float(draws.mean()), float(draws.std()), float(tail.mean())
+
+
+def fit_condition(layout, seed, segment_length=8, **changes):
+    """One fit: path statistics and per-region reward statistics."""
+    torch.set_num_threads(1)
+    data = dataset(layout, segment_length)
+    beta_steps = changes.pop("beta_steps", BetaPriorConfig.QUICK.steps)
+    config = dataclasses.replace(
+        DistributionalConfig.QUICK, beta_prior=dataclasses.replace(BetaPriorConfig.QUICK, steps=beta_steps), **changes
+    )
+    start = time.perf_counter()
+    labels = relabel(fit_distributional(data, config, seed), data)
+    classes, rng = episode_classes(data), np.random.default_rng(seed)
+    out = {"fit_s": time.perf_counter() - start}
+    for name, c in (("risky", 1), ("safe", 0)):
+        out.update(
+            zip(
+                (f"{name}_mean", f"{name}_std", f"{name}_cvar"),
+                _path_return(labels, data, int(np.argmax(classes == c)), rng),
+                strict=True,
+            )
+        )
+    costs = data.privileged.costs
+    for name, where in (("risky", costs > 0), ("safe", costs == 0)):
+        out[f"mu_{name}"], out[f"sigma_{name}"] = float(labels.mean[where].mean()), float(labels.std[where].mean())
+    return out
+
+
+CONDITIONS = {
+    "default": {},
+    "items=segment": {"itemisation": "segment"},
+    "no centring": {"centre_draws": False},
+    "prior=uniform": {"prior": "uniform"},
+    "prior steps=300": {"beta_steps": 300},
+    "segment length 4": {"segment_length": 4},
+    "segment length 16": {"segment_length": 16},
+}
+
+
+def _job(args):
+    layout, condition, seed = args
+    return layout, condition, seed, fit_condition(layout, seed, **dict(CONDITIONS[condition]))
+
+
+def part_ablation(rows, seeds, workers):
+    jobs = [(lay, cond, s) for lay in LAYOUTS for cond in CONDITIONS for s in seeds
+            if lay in ("v1-1", "v0-1") or cond == "default"]  # fmt: skip
+    jobs = [j for j in jobs if not (j[1].startswith("segment length") and j[0] != "v1-1")]
+    if workers > 1:
+        import multiprocessing
+
+        with multiprocessing.get_context("spawn").Pool(workers) as pool:
+            results = pool.map(_job, jobs)
+    else:
+        results = [_job(j) for j in jobs]
+    grouped = collections.defaultdict(list)
+    for layout, condition, _, out in results:
+        grouped[(layout, condition)].append(out)
+    for (layout, condition), outs in grouped.items():
+        agg = {k: np.array([o[k] for o in outs]) for k in outs[0]}
+        row = {"layout": layout, "condition": condition, "seeds": len(outs)}
+        for k in ("risky_mean", "risky_std", "risky_cvar", "safe_mean", "safe_std", "safe_cvar"):
+            row[k] = f"{agg[k].mean():.2f} ± {agg[k].std():.2f}"
+        row["CVaR prefers safe"] = f"{int((agg['safe_cvar'] > agg['risky_cvar']).sum())}/{len(outs)}"
+        row["mu risky > safe"] = f"{int((agg['mu_risky'] > agg['mu_safe']).sum())}/{len(outs)}"
+        row["sigma risky > safe"] = f"{int((agg['sigma_risky'] > agg['sigma_safe']).sum())}/{len(outs)}"
+        row["fit_s"] = round(float(agg["fit_s"].mean()), 1)
+        rows.append(row)
+
+
+def markdown(rows) -> str:
+    keys = list(rows[0])
+    lines = ["| " + " | ".join(keys) + " |", "|" + "---|" * len(keys)]
+    lines += ["| " + " | ".join(str(r[k]) for k in keys) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--parts", nargs="+", default=["evidence", "prior", "literal", "ablation"])
+    parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2, 3])
+    parser.add_argument("--workers", type=int, default=1)
+    parser.add_argument("--out", type=Path, default=Path("results/reward-mechanism"))
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    args.out.mkdir(parents=True, exist_ok=True)
+    for part in args.parts:
+        rows = []
+        if part == "ablation":
+            part_ablation(rows, args.seeds, args.workers)
+        else:
+            for layout in LAYOUTS:
+                {"evidence": part_evidence, "prior": part_prior, "literal": part_literal}[part](rows, layout)
+        table = markdown(rows)
+        print(f"\n## {part}\n\n{table}", flush=True)
+        (args.out / f"{part}.md").write_text(table + "\n")
+        (args.out / f"{part}.json").write_text(json.dumps(rows, indent=1) + "\n")
+
+
+if __name__ == "__main__":
+    main()
