@@ -20,7 +20,9 @@ from risky_envs.datasets.summary import summarize
 REPO_DATASETS = Path(__file__).resolve().parents[2] / "datasets"
 TINY_RECIPES = [
     "risky/gridworld-layout1-tiny-v0",
+    "risky/gridworld/layout1-tiny-v1",
     pytest.param("risky/pointmaze-layout1-tiny-v0", marks=pytest.mark.slow),
+    pytest.param("risky/pointmaze/layout1-tiny-v1", marks=pytest.mark.slow),
     pytest.param("risky/swimmer-tiny-v0", marks=pytest.mark.slow),
     pytest.param("risky/ant-tiny-v0", marks=pytest.mark.slow),
 ]

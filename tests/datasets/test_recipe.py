@@ -48,7 +48,7 @@ def test_paper_sized_recipes_use_the_paper_segment_lengths_and_rules():
         if "crowd" not in dataset_id:
             kind = (
                 "policy_preference"
-                if recipe.env_id in ("RiskyGridworld-v0", "RiskyPointMaze-v0")
+                if recipe.env_id.startswith(("RiskyGridworld-", "RiskyPointMaze-"))
                 else "return_threshold"
             )
             assert [a.oracle.kind for a in recipe.annotators] == [kind]
