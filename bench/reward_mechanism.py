@@ -8,12 +8,12 @@ Parts (``--parts``, default all), each printed as a Markdown table and written t
   ``alpha_0 + beta_0 + comparisons`` (medians per class).
 - ``literal``: spread across 16 starts ``r^0 ~ N(0, 1)`` after K plain Eq. 8 iterations (Algorithm 1 line 9 as
   printed), beside the perturb-and-MAP spread, both under the quick Beta prior.
-- ``ablation``: D-RLHF (quick preset) fitted under one change at a time from the default (content items, centred
-  draws, Beta prior with 2000 steps, segment length 8) on each layout, ``--seeds`` seeds: per-path mean, std and
+- ``ablation``: D-RLHF (quick preset) with its defaults (content items, centred draws, Beta prior with 2000 steps,
+  segment length 8) on every layout, and one change at a time on v1 layout 1, ``--seeds`` seeds: per-path mean, std and
   Monte-Carlo CVaR_0.1 (20000 draws) of the sampled return on the nominal risky and the safe path, and the mean of
   ``mu_t`` and ``sigma_t`` over risky and safe transitions (cost of the state a step leads to).
 
-Run (about 30 min on one core for the ablation)::
+Run (the ablation: 44 fits of 40-60 s each on an idle core)::
 
     MINARI_DATASETS_PATH=/tmp/minari PYTHONPATH=. python bench/reward_mechanism.py --out results/reward-mechanism
 """
@@ -187,30 +187,47 @@ def _job(args):
     return layout, condition, seed, fit_condition(layout, seed, **dict(CONDITIONS[condition]))
 
 
-def part_ablation(rows, seeds, workers):
-    jobs = [(lay, cond, s) for lay in LAYOUTS for cond in CONDITIONS for s in seeds
-            if lay in ("v1-1", "v0-1") or cond == "default"]  # fmt: skip
-    jobs = [j for j in jobs if not (j[1].startswith("segment length") and j[0] != "v1-1")]
-    if workers > 1:
-        import multiprocessing
+def ablation_jobs(seeds):
+    """Defaults on every layout first, then each change on v1 layout 1 (the decisive rows finish first)."""
+    jobs = [(lay, "default", s) for s in seeds for lay in LAYOUTS]
+    return jobs + [("v1-1", c, s) for s in seeds for c in CONDITIONS if c != "default"]
 
-        with multiprocessing.get_context("spawn").Pool(workers) as pool:
-            results = pool.map(_job, jobs)
-    else:
-        results = [_job(j) for j in jobs]
+
+def ablation_rows(results) -> list[dict]:
     grouped = collections.defaultdict(list)
     for layout, condition, _, out in results:
         grouped[(layout, condition)].append(out)
-    for (layout, condition), outs in grouped.items():
+    rows = []
+    for (layout, condition), outs in sorted(grouped.items(), key=lambda kv: (kv[0][0] != "v1-1", kv[0])):
         agg = {k: np.array([o[k] for o in outs]) for k in outs[0]}
         row = {"layout": layout, "condition": condition, "seeds": len(outs)}
         for k in ("risky_mean", "risky_std", "risky_cvar", "safe_mean", "safe_std", "safe_cvar"):
             row[k] = f"{agg[k].mean():.2f} ± {agg[k].std():.2f}"
         row["CVaR prefers safe"] = f"{int((agg['safe_cvar'] > agg['risky_cvar']).sum())}/{len(outs)}"
-        row["mu risky > safe"] = f"{int((agg['mu_risky'] > agg['mu_safe']).sum())}/{len(outs)}"
-        row["sigma risky > safe"] = f"{int((agg['sigma_risky'] > agg['sigma_safe']).sum())}/{len(outs)}"
+        for k in ("mu_risky", "mu_safe", "sigma_risky", "sigma_safe"):
+            row[k] = f"{agg[k].mean():.3f}"
+        row["mu, sigma risky > safe"] = (
+            f"{int((agg['mu_risky'] > agg['mu_safe']).sum())}, {int((agg['sigma_risky'] > agg['sigma_safe']).sum())}"
+        )
         row["fit_s"] = round(float(agg["fit_s"].mean()), 1)
         rows.append(row)
+    return rows
+
+
+def part_ablation(seeds, workers, out_dir: Path):
+    """Runs the jobs, rewriting ``ablation.{md,json}`` (and the raw per-run ``ablation_runs.json``) after each."""
+    import multiprocessing
+
+    results = []
+    with multiprocessing.get_context("spawn").Pool(workers) as pool:
+        for result in pool.imap_unordered(_job, ablation_jobs(seeds)):
+            results.append(result)
+            rows = ablation_rows(results)
+            (out_dir / "ablation.md").write_text(markdown(rows) + "\n")
+            (out_dir / "ablation.json").write_text(json.dumps(rows, indent=1) + "\n")
+            (out_dir / "ablation_runs.json").write_text(json.dumps(results, indent=1) + "\n")
+            print(result[:3], flush=True)
+    return rows
 
 
 def markdown(rows) -> str:
@@ -232,7 +249,7 @@ def main():
     for part in args.parts:
         rows = []
         if part == "ablation":
-            part_ablation(rows, args.seeds, args.workers)
+            rows = part_ablation(args.seeds, args.workers, args.out)
         else:
             for layout in LAYOUTS:
                 {"evidence": part_evidence, "prior": part_prior, "literal": part_literal}[part](rows, layout)
