@@ -10,8 +10,9 @@ Parts (``--parts``, default all), each printed as a Markdown table and written t
   printed), beside the perturb-and-MAP spread, both under the quick Beta prior.
 - ``ablation``: D-RLHF (quick preset) with its defaults (content items, centred draws, Beta prior with 2000 steps,
   segment length 8) on every layout, and one change at a time on v1 layout 1, ``--seeds`` seeds: per-path mean, std and
-  Monte-Carlo CVaR_0.1 (20000 draws) of the sampled return on the nominal risky and the safe path, and the mean of
-  ``mu_t`` and ``sigma_t`` over risky and safe transitions (cost of the state a step leads to).
+  Monte-Carlo CVaR_0.1 (20000 draws) of the sampled return on the nominal risky and the safe path, and of the risky
+  *policy* (a risky-policy episode of the dataset drawn uniformly, noisy ones included, then its per-step rewards),
+  and the mean of ``mu_t`` and ``sigma_t`` over risky and safe transitions (cost of the state a step leads to).
 
 Run (the ablation: 44 fits of 40-60 s each on an idle core)::
 
@@ -138,10 +139,20 @@ def part_literal(rows, layout):
         )
 
 
-def _path_return(labels, data, episode, rng):
-    steps = slice(data.episode_offsets[episode], data.episode_offsets[episode + 1])
-    draws = (labels.mean[steps] + labels.std[steps] * rng.standard_normal((20000, steps.stop - steps.start))).sum(1)
-    tail = np.sort(draws)[: len(draws) // 10]
+def _sampled_returns(labels, data, episodes, rng, num=20000) -> np.ndarray:
+    """Monte-Carlo returns under the learned reward: an episode drawn uniformly from ``episodes``, then its steps."""
+    picks = rng.choice(np.asarray(episodes), size=num)
+    out = np.empty(num)
+    for episode in np.unique(picks):
+        where = picks == episode
+        steps = slice(data.episode_offsets[episode], data.episode_offsets[episode + 1])
+        noise = rng.standard_normal((int(where.sum()), steps.stop - steps.start))
+        out[where] = (labels.mean[steps] + labels.std[steps] * noise).sum(1)
+    return out
+
+
+def _mean_std_cvar(draws: np.ndarray, level: float = 0.1) -> tuple[float, float, float]:
+    tail = np.sort(draws)[: int(len(draws) * level)]
     return float(draws.mean()), float(draws.std()), float(tail.mean())
 
 
@@ -157,14 +168,11 @@ def fit_condition(layout, seed, segment_length=8, **changes):
     labels = relabel(fit_distributional(data, config, seed), data)
     classes, rng = episode_classes(data), np.random.default_rng(seed)
     out = {"fit_s": time.perf_counter() - start}
-    for name, c in (("risky", 1), ("safe", 0)):
-        out.update(
-            zip(
-                (f"{name}_mean", f"{name}_std", f"{name}_cvar"),
-                _path_return(labels, data, int(np.argmax(classes == c)), rng),
-                strict=True,
-            )
-        )
+    paths = {"risky": [int(np.argmax(classes == 1))], "safe": [int(np.argmax(classes == 0))],
+             "risky_policy": np.flatnonzero(classes > 0)}  # fmt: skip
+    for name, episodes in paths.items():
+        stats = _mean_std_cvar(_sampled_returns(labels, data, episodes, rng))
+        out.update(zip((f"{name}_mean", f"{name}_std", f"{name}_cvar"), stats, strict=True))
     costs = data.privileged.costs
     for name, where in (("risky", costs > 0), ("safe", costs == 0)):
         out[f"mu_{name}"], out[f"sigma_{name}"] = float(labels.mean[where].mean()), float(labels.std[where].mean())
@@ -201,9 +209,11 @@ def ablation_rows(results) -> list[dict]:
     for (layout, condition), outs in sorted(grouped.items(), key=lambda kv: (kv[0][0] != "v1-1", kv[0])):
         agg = {k: np.array([o[k] for o in outs]) for k in outs[0]}
         row = {"layout": layout, "condition": condition, "seeds": len(outs)}
-        for k in ("risky_mean", "risky_std", "risky_cvar", "safe_mean", "safe_std", "safe_cvar"):
-            row[k] = f"{agg[k].mean():.2f} ± {agg[k].std():.2f}"
-        row["CVaR prefers safe"] = f"{int((agg['safe_cvar'] > agg['risky_cvar']).sum())}/{len(outs)}"
+        for path in ("risky", "safe", "risky_policy"):
+            for k in (f"{path}_mean", f"{path}_std", f"{path}_cvar"):
+                row[k] = f"{agg[k].mean():.2f} ± {agg[k].std():.2f}"
+        safer = agg["safe_cvar"] > agg["risky_cvar"], agg["safe_cvar"] > agg["risky_policy_cvar"]
+        row["CVaR prefers safe (path, policy)"] = f"{int(safer[0].sum())}, {int(safer[1].sum())} of {len(outs)}"
         for k in ("mu_risky", "mu_safe", "sigma_risky", "sigma_safe"):
             row[k] = f"{agg[k].mean():.3f}"
         row["mu, sigma risky > safe"] = (
