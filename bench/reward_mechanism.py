@@ -187,6 +187,7 @@ CONDITIONS = {
     "prior steps=300": {"beta_steps": 300},
     "segment length 4": {"segment_length": 4},
     "segment length 16": {"segment_length": 16},
+    "reward steps=1500": {"steps": 1500},  # 5x the quick reward-model budget: is the break in the model's fit?
 }
 
 
@@ -225,12 +226,15 @@ def ablation_rows(results) -> list[dict]:
 
 
 def part_ablation(seeds, workers, out_dir: Path):
-    """Runs the jobs, rewriting ``ablation.{md,json}`` (and the raw per-run ``ablation_runs.json``) after each."""
+    """Runs the jobs not yet in ``ablation_runs.json``, rewriting it and ``ablation.{md,json}`` after each."""
     import multiprocessing
 
-    results = []
+    runs = out_dir / "ablation_runs.json"
+    results = [tuple(r) for r in json.loads(runs.read_text())] if runs.exists() else []  # resume: keep finished runs
+    done = {tuple(r[:3]) for r in results}
+    todo = [job for job in ablation_jobs(seeds) if job not in done]
     with multiprocessing.get_context("spawn").Pool(workers) as pool:
-        for result in pool.imap_unordered(_job, ablation_jobs(seeds)):
+        for result in pool.imap_unordered(_job, todo):
             results.append(result)
             rows = ablation_rows(results)
             (out_dir / "ablation.md").write_text(markdown(rows) + "\n")
