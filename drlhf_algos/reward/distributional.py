@@ -17,8 +17,8 @@ Choices where the paper is silent or would make the variance collapse:
   line 9 runs ``K`` deterministic Eq. 8 iterations from one model sample ``r^0``; Eq. 8 is a contraction towards the
   unique MAP (Theorem 4.1), so ``r^K`` forgets ``r^0`` and the fitted spread vanishes (measured on
   ``risky/gridworld/layout1-v1``: the spread across starts falls below 0.02 within 5 iterations, see
-  ``bench/reward_mechanism.py``). With ``posterior_sampling`` (default) each of ``target_samples`` refinements
-  instead solves a perturbed MAP problem ("perturb-and-MAP", a Bayesian bootstrap): every pair's weight is
+  ``results/reward-mechanism/``). With ``posterior_sampling`` (default) each of ``target_samples`` refinements instead
+  solves a perturbed MAP problem ("perturb-and-MAP", a Bayesian bootstrap): every pair's weight is
   multiplied by an Exp(1) draw and the prior pseudo-counts are Gamma draws ``alpha~ ~ Gamma(alpha_tau)``,
   ``beta~ ~ Gamma(beta_tau)`` (so ``alpha~ / (alpha~ + beta~) ~ Beta(alpha_tau, beta_tau)``, a draw of ``phi``
   from the prior). Items backed by few comparisons, or by comparisons whose labels disagree, then get widely

@@ -14,9 +14,10 @@ Parts (``--parts``, default all), each printed as a Markdown table and written t
   *policy* (a risky-policy episode of the dataset drawn uniformly, noisy ones included, then its per-step rewards),
   and the mean of ``mu_t`` and ``sigma_t`` over risky and safe transitions (cost of the state a step leads to).
 
-Run (the ablation: 44 fits of 40-60 s each on an idle core)::
+Run (the ablation: 44 fits of 40-60 s each on an idle core; finished fits are kept and skipped)::
 
-    MINARI_DATASETS_PATH=/tmp/minari PYTHONPATH=. python bench/reward_mechanism.py --out results/reward-mechanism
+    export MINARI_DATASETS_PATH=/tmp/minari PYTHONPATH=.
+    python results/reward-mechanism/generate.py --out results/reward-mechanism
 """
 
 from __future__ import annotations
