@@ -31,8 +31,9 @@ Choices where the paper is silent or would make the variance collapse:
   within ``item_radius`` (standardised RMS distance) are one item on continuous data (``"radius"``);
   ``"segment"`` is one item per (episode, start). An item's members share the prior of its first member.
 - **Centring** (``centre_draws``, default on): each refined draw is shifted to ``sum_items r = 0``, Theorem 4.1's
-  normalisation (geometric-mean strength 1). The perturbed priors move every item of a draw by a common random
-  amount; without centring that common shift enters every segment's spread alike and hides the per-item widths.
+  normalisation (geometric-mean strength 1). The likelihood is blind to a common shift of a connected set of items
+  and the perturbed priors pin it at a random level each draw; without centring that common shift adds to every
+  item's spread alike. (At the quick budget it changes the learned reward little: ``results/reward-mechanism/``.)
 """
 
 from __future__ import annotations
