@@ -23,13 +23,13 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 import torch
 from scipy.stats import spearmanr
 
+from drlhf_algos._atomic import atomic_path, write_text_atomic
 from drlhf_algos.preferences import PreferenceData, gather_segments
 from drlhf_algos.reward.items import map_items, resolve_itemisation
 
@@ -154,18 +154,6 @@ def diagnose(
     )
 
 
-def _atomic_write(path: Path, write) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def _figure(diagnostic: Diagnostic):
     from matplotlib.figure import Figure  # Agg canvas, no pyplot state
 
@@ -207,7 +195,8 @@ def write_diagnostic(diagnostic: Diagnostic, out_dir: str | os.PathLike, name: s
         )
     }
     json_path, png_path = out_dir / f"{name}.json", out_dir / f"{name}.png"
-    _atomic_write(json_path, lambda tmp: Path(tmp).write_text(json.dumps(payload, indent=1) + "\n"))
+    write_text_atomic(json_path, json.dumps(payload, indent=1) + "\n")
     figure = _figure(diagnostic)
-    _atomic_write(png_path, lambda tmp: figure.savefig(tmp, format="png", dpi=110))
+    with atomic_path(png_path) as tmp:
+        figure.savefig(tmp, format="png", dpi=110)
     return json_path, png_path

@@ -32,17 +32,19 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from drlhf_algos.methods.presets import DISTRIBUTIONAL
 from drlhf_algos.preferences import from_minari
-from drlhf_algos.reward import BetaPriorConfig, DistributionalConfig, fit_distributional, relabel
 from drlhf_algos.reward.beta_prior import fit_beta_prior, prior_concentrations
 from drlhf_algos.reward.diagnostics import item_evidence
-from drlhf_algos.reward.distributional import _item_problem, refined_returns
+from drlhf_algos.reward.distributional import DistributionalConfig, _item_problem, fit_distributional, refined_returns
 from drlhf_algos.reward.items import map_items
 from drlhf_algos.reward.map_update import eq8_iterations
+from drlhf_algos.reward.relabel import relabel
 
 LAYOUTS = {"v1-1": "risky/gridworld/layout1-v1", "v1-2": "risky/gridworld/layout2-v1",
            "v1-3": "risky/gridworld/layout3-v1", "v0-1": "risky/gridworld-layout1-v0"}  # fmt: skip
 CLASSES = ("safe", "nominal", "noisy")
+QUICK = DISTRIBUTIONAL["quick"]  # D-RLHF's quick preset (drlhf_algos.methods.presets)
 
 
 def dataset(layout: str, segment_length: int = 8):
@@ -106,9 +108,9 @@ def part_prior(rows, layout):
     items = map_items(data, "content")
     count, _ = item_evidence(data, *items)
     conjugate = (2.0 + count)[items[0]]
-    for steps in (300, BetaPriorConfig.QUICK.steps):
+    for steps in (300, QUICK.beta_prior.steps):
         start = time.perf_counter()
-        model = fit_beta_prior(data, dataclasses.replace(BetaPriorConfig.QUICK, steps=steps), 0, items)
+        model = fit_beta_prior(data, dataclasses.replace(QUICK.beta_prior, steps=steps), 0, items)
         alpha, beta = prior_concentrations(model, data)
         row = {"layout": layout, "prior_steps": steps, "fit_s": round(time.perf_counter() - start, 1)}
         for c, name in enumerate(CLASSES):
@@ -123,7 +125,7 @@ def part_literal(rows, layout):
     cls = episode_classes(data)[data.segments.episodes]
     index, n = map_items(data, "content")
     first = _first_members(index, n)
-    model = fit_beta_prior(data, BetaPriorConfig.QUICK, 0, (index, n))
+    model = fit_beta_prior(data, QUICK.beta_prior, 0, (index, n))
     alpha_s, beta_s = prior_concentrations(model, data)
     alpha, beta, (winners, losers, weights), _ = _item_problem(data, alpha_s, beta_s, index, n)
     starts = np.random.default_rng(0).normal(size=(16, n))
@@ -161,10 +163,8 @@ def fit_condition(layout, seed, segment_length=8, **changes):
     """One fit: path statistics and per-region reward statistics."""
     torch.set_num_threads(1)
     data = dataset(layout, segment_length)
-    beta_steps = changes.pop("beta_steps", BetaPriorConfig.QUICK.steps)
-    config = dataclasses.replace(
-        DistributionalConfig.QUICK, beta_prior=dataclasses.replace(BetaPriorConfig.QUICK, steps=beta_steps), **changes
-    )
+    beta_steps = changes.pop("beta_steps", QUICK.beta_prior.steps)
+    config = dataclasses.replace(QUICK, beta_prior=dataclasses.replace(QUICK.beta_prior, steps=beta_steps), **changes)
     start = time.perf_counter()
     labels = relabel(fit_distributional(data, config, seed), data)
     classes, rng = episode_classes(data), np.random.default_rng(seed)
