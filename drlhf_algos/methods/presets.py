@@ -63,7 +63,8 @@ BRADLEY_TERRY = {
 }
 _BETA_PRIOR = {
     "paper": BetaPriorConfig(),
-    "quick": BetaPriorConfig(network=_SMALL, **_QUICK_STEPS),
+    # 2000 steps: at 300 the prior's alpha + beta barely moves from its start (results/reward-mechanism/prior.md)
+    "quick": BetaPriorConfig(network=_SMALL, **{**_QUICK_STEPS, "steps": 2000}),
     "micro": BetaPriorConfig(network=_SMALL, **_MICRO_STEPS),
 }
 DISTRIBUTIONAL = {

@@ -22,7 +22,6 @@ import numpy as np
 import torch
 from torch import nn
 from torch.distributions import Beta
-from torch.nn import functional as F
 
 from drlhf_algos.preferences import PairSampler, PreferenceData, gather_segments
 from drlhf_algos.reward._training import run_steps
@@ -52,7 +51,7 @@ class BetaPriorConfig:
     elbo_samples: int = 8
     """Beta.rsample draws per segment for E_q log phi; 0 uses the closed form."""
     min_concentration: float = 1e-3
-    """Floor added to softplus outputs so alpha, beta > 0."""
+    """Floor added to the concentrations so alpha, beta > 0."""
 
 
 def beta_kl(alpha, beta, alpha0, beta0) -> torch.Tensor:
@@ -83,8 +82,20 @@ def beta_elbo(alpha, beta, wins, losses, kl_weight, alpha0, beta0, num_samples: 
     return wins * log_phi + losses * log_not_phi - kl_weight * beta_kl(alpha, beta, alpha0, beta0)
 
 
+LOG_CONCENTRATION_RANGE = (-10.0, 10.0)
+"""Clamp of the log-concentrations (alpha, beta in about [4.5e-5, 2.2e4])."""
+
+
 class BetaPriorModel(nn.Module):
-    """``f^Beta``: per-step encoder outputs averaged over a segment's real steps, then softplus -> (alpha, beta)."""
+    """``f^Beta``: per-step encoder outputs averaged over a segment's real steps, then exp -> (alpha, beta).
+
+    The outputs are log-concentrations: an item compared hundreds of times has a conjugate ``alpha + beta`` in the
+    hundreds, which a softplus (linear) head reaches only after very long training; measured on
+    ``risky/gridworld/layout1-v1`` with the quick network (content items; medians of safe / nominal risky / noisy
+    risky segments), a softplus head gave ``alpha + beta`` = 14 / 14 / 14 after 300 steps and 29 / 26 / 25 after 1000,
+    the log head 297 / 193 / 15 after 2000, against conjugate counts 258 / 876 / 11: informative, with the rarely
+    compared noisy items lowest, though the single most-compared item stays below its count.
+    """
 
     def __init__(self, config: BetaPriorConfig, obs_dim: int, act_dim: int, context_length: int | None = None):
         super().__init__()
@@ -96,7 +107,7 @@ class BetaPriorModel(nn.Module):
         out = self.network(observations, actions)  # (B, T, 2)
         weights = mask.unsqueeze(-1).to(out.dtype)
         pooled = (out * weights).sum(1) / weights.sum(1).clamp_min(1.0)
-        conc = F.softplus(pooled) + self.config.min_concentration
+        conc = torch.exp(pooled.clamp(*LOG_CONCENTRATION_RANGE)) + self.config.min_concentration
         return conc[:, 0], conc[:, 1]
 
 
@@ -114,13 +125,19 @@ def prior_concentrations(model: BetaPriorModel, data: PreferenceData, batch_size
     return np.concatenate(alphas), np.concatenate(betas)
 
 
-def fit_beta_prior(data: PreferenceData, config: BetaPriorConfig = BetaPriorConfig(), seed: int = 0):
-    """Train ``f^Beta`` by maximising the ELBo of Eq. 6 over mini-batches of pairs."""
+def fit_beta_prior(data: PreferenceData, config: BetaPriorConfig = BetaPriorConfig(), seed: int = 0, items=None):
+    """Train ``f^Beta`` by maximising the ELBo of Eq. 6 over mini-batches of pairs.
+
+    ``items`` ``(index, n)`` (:func:`~drlhf_algos.reward.items.map_items`) makes the KL count once per item rather
+    than once per unique segment, so that the optimum is the conjugate posterior of each item's pooled counts.
+    """
     torch.manual_seed(seed)
     model = BetaPriorModel(config, data.obs_dim, data.act_dim, data.segment_length)
     sampler = PairSampler(data, config.batch_size, seed)
     pair_items = data.segments.pair_items
-    appearances = np.bincount(pair_items.reshape(-1), minlength=data.segments.episodes.shape[0])
+    num_segments = data.segments.episodes.shape[0]
+    index, n = (np.arange(num_segments), num_segments) if items is None else items
+    appearances = np.bincount(index[pair_items.reshape(-1)], minlength=n)[index]  # table rows of each one's item
     generator_seed = seed
 
     def loss_fn(step):
