@@ -13,7 +13,7 @@ forward and backward). The first compiled update includes compilation: its secon
 updates (compilation / time saved per update) are printed. Runs alternate (ours, compiled, peer, ...) so load
 changes on a shared machine hit all alike; medians are printed, then ratios against the peer.
 
-Run: ``PYTHONPATH=. python bench/offline_update_rate.py --shape quick [--seconds 4] [--rounds 3]
+Run: ``python bench/offline_update_rate.py --shape quick [--seconds 4] [--rounds 3]
 [--learners cql codac dcql dcodac] [--bf16]``. d3rlpy's CQL is measured too if importable (continuous CQL only).
 """
 
@@ -27,9 +27,9 @@ import time
 
 import numpy as np
 import torch
+from corl_style import CorlStyleCODAC, CorlStyleCQL, CorlStyleDiscreteCODAC, CorlStyleDiscreteCQL, Shapes
 from torch.utils.flop_counter import FlopCounterMode
 
-from bench.corl_style import CorlStyleCODAC, CorlStyleCQL, CorlStyleDiscreteCODAC, CorlStyleDiscreteCQL, Shapes
 from drlhf_algos.offline import CODACConfig, CQLConfig, FixedRewards, OfflineDataset, make_learner
 
 SHAPES = {
