@@ -15,15 +15,12 @@ import argparse
 import dataclasses
 import time
 
-import gymnasium as gym
-import minari
 import torch
-from reward_normalisation import rollouts
+from reward_normalisation import offline_setup, rollouts
 
 import risky_envs  # noqa: F401  (registers the envs)
 from drlhf_algos.methods.presets import CODAC, CQL, TRAIN
-from drlhf_algos.offline import FixedRewards, OfflineDataset, learned_policy, make_learner, train
-from drlhf_algos.preferences import from_minari
+from drlhf_algos.offline import FixedRewards, learned_policy, make_learner, train
 
 
 def main():
@@ -39,11 +36,7 @@ def main():
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
     torch.set_num_threads(1)
-    data = from_minari(args.dataset)
-    env = gym.wrappers.FlattenObservation(minari.load_dataset(args.dataset).recover_environment())
-    dataset = OfflineDataset(
-        data.observations, data.actions, data.next_observations(), data.terminations, data.truncations
-    )
+    data, make_env, dataset, bounds = offline_setup(args.dataset)
     rewards = FixedRewards(data.privileged.rewards)
     config = {"cql": CQL, "codac": CODAC}[args.learner]["quick"]
     changes = {"compile": args.compile}
@@ -52,9 +45,6 @@ def main():
     if args.entropy_alpha is not None:
         changes["entropy_alpha"] = None if args.entropy_alpha == "auto" else float(args.entropy_alpha)
     config = dataclasses.replace(config, **changes)
-    bounds = {}
-    if data.num_actions is None:
-        bounds = {"action_low": env.action_space.low, "action_high": env.action_space.high}
     learner = make_learner(config, dataset, rewards, seed=args.seed, **bounds)
     schedule = dataclasses.replace(TRAIN["quick"], n_updates=args.updates, checkpoint_every=args.updates)
     print(f"{args.dataset}, true rewards: {args.learner} {changes}, batch {schedule.batch_size}, seed {args.seed}")
@@ -64,7 +54,7 @@ def main():
         last.update(metrics)
         if step % args.every == 0:
             rng = torch.get_rng_state()  # evaluation must not shift training's random stream
-            result = rollouts(learned_policy(learner), env, args.episodes, seed=10_000)
+            result = rollouts(learned_policy(learner), make_env, args.episodes, seed=10_000)
             torch.set_rng_state(rng)
             alpha = f"  alpha {metrics['entropy_alpha']:.3f}" if "entropy_alpha" in metrics else ""
             print(

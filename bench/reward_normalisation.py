@@ -22,6 +22,7 @@ import numpy as np
 import torch
 
 import risky_envs  # noqa: F401  (registers the envs)
+from drlhf_algos import evaluate
 from drlhf_algos.methods.presets import CODAC, CQL, TRAIN, method_config
 from drlhf_algos.offline import MeanRewards, OfflineDataset, learned_policy, make_learner, normalise_rewards
 from drlhf_algos.offline import train as train_offline
@@ -29,24 +30,34 @@ from drlhf_algos.preferences import from_minari
 from drlhf_algos.reward import fit_reward_model, relabel
 
 
-def rollouts(policy, env, episodes: int, seed: int) -> dict:
-    success, returns, violations = [], [], []
-    for i in range(episodes):
-        obs, info = env.reset(seed=seed + i)
-        start, done, total, cost = True, False, 0.0, 0.0
-        if hasattr(policy, "reset"):
-            policy.reset()
-        while not done:
-            action, _ = policy.predict(obs, episode_start=np.array([start]), deterministic=True)
-            start = False
-            obs, reward, terminated, truncated, info = env.step(action)
-            if hasattr(policy, "observe_reward"):  # a static-CVaR policy on true rewards moves q by them
-                policy.observe_reward(np.array([reward]))
-            total, cost, done = total + reward, cost + info["cost"], terminated or truncated
-        success.append(bool(info["success"]))
-        returns.append(total)
-        violations.append(cost)
-    return {"success": np.mean(success), "return": np.mean(returns), "violations": np.mean(violations)}
+def offline_setup(dataset_id: str):
+    """The dataset's preference data, an evaluation-env factory (the env its metadata records, observations
+    flattened), the offline dataset and the action bounds ``make_learner`` needs."""
+    data = from_minari(dataset_id)
+    recorded = minari.load_dataset(dataset_id)
+
+    def make_env():
+        return gym.wrappers.FlattenObservation(recorded.recover_environment())
+
+    dataset = OfflineDataset(
+        data.observations, data.actions, data.next_observations(), data.terminations, data.truncations
+    )
+    bounds = {}
+    if data.num_actions is None:
+        space = make_env().action_space
+        bounds = {"action_low": space.low, "action_high": space.high}
+    return data, make_env, dataset, bounds
+
+
+def rollouts(policy, make_env, episodes: int, seed: int) -> dict:
+    """Success rate, mean return and mean violations of ``policy`` over ``episodes`` episodes of
+    :func:`drlhf_algos.evaluate` (which resets the policy and feeds a static-CVaR policy its rewards)."""
+    result = evaluate(policy, make_env, n_episodes=episodes, seed=seed)
+    return {
+        "success": float(np.mean(result.episode_successes)),
+        "return": float(np.mean(result.episode_rewards)),
+        "violations": float(np.mean(result.episode_violations)),
+    }
 
 
 def main():
@@ -60,16 +71,7 @@ def main():
     parser.add_argument("--modes", nargs="+", default=["none", "standardise", "cost"])
     args = parser.parse_args()
     torch.set_num_threads(1)
-    data = from_minari(args.dataset)
-    env = gym.wrappers.FlattenObservation(minari.load_dataset(args.dataset).recover_environment())
-    dataset = OfflineDataset(
-        data.observations, data.actions, data.next_observations(), data.terminations, data.truncations
-    )
-    bounds = (
-        {}
-        if data.num_actions is not None
-        else {"action_low": env.action_space.low, "action_high": env.action_space.high}
-    )
+    data, make_env, dataset, bounds = offline_setup(args.dataset)
     base = {"cql": CQL, "codac": CODAC}[args.learner]["quick"]
     if args.learner == "codac":
         base = dataclasses.replace(base, objective="expectation")
@@ -94,7 +96,7 @@ def main():
             config = dataclasses.replace(base, reward_normalisation=mode)
             learner = make_learner(config, dataset, source, seed=seed, **bounds)
             train_offline(learner, dataset, source, train_config, seed=seed)
-            result = rollouts(learned_policy(learner), env, args.episodes, seed=10_000 + seed)
+            result = rollouts(learned_policy(learner), make_env, args.episodes, seed=10_000 + seed)
             print(
                 f"  {mode:12s} offset {record['offset']:+.3f} scale {record['scale']:.3f}: success "
                 f"{result['success']:.2f}  return {result['return']:+.2f}  violations {result['violations']:.2f}"
