@@ -1,0 +1,110 @@
+"""The hand-set sigma check: its closed form (CVaR of a Gaussian, a path's discounted moments, the switch point),
+its reference paths, and (slow) a static-CVaR learner that switches path where the closed form says so."""
+
+import math
+
+import numpy as np
+import pytest
+
+from drlhf_algos.methods.sigma_check import (
+    PathWeights,
+    gaussian_cvar,
+    path_weights,
+    reference_paths,
+    sigma_for_switch,
+)
+from drlhf_algos.preferences import PreferenceData
+from drlhf_algos.preferences.data import PrivilegedSignals
+
+
+def _lower_tail_mean(samples: np.ndarray, alpha: float) -> float:
+    return float(np.sort(samples)[: int(alpha * len(samples))].mean())
+
+
+def test_gaussian_cvar_is_the_mean_of_the_worst_alpha_fraction():
+    assert gaussian_cvar(0.0, 1.0, 0.1) == pytest.approx(-1.75498, abs=1e-4)  # phi(1.28155) / 0.1
+    samples = np.random.default_rng(0).normal(2.0, 3.0, 400_000)
+    for alpha in (0.1, 0.25):
+        assert gaussian_cvar(2.0, 3.0, alpha) == pytest.approx(_lower_tail_mean(samples, alpha), abs=0.03)
+
+
+def test_path_weights_give_the_discounted_return_distribution():
+    mean = np.array([-1.0, -2.0, -0.5, -3.0, 9.0])
+    risky = np.array([False, True, True, False, True])
+    path = np.array([0, 1, 2, 3])  # transition 4 is not on the path
+    gamma, sigma, ratio = 0.5, 0.7, 3.0
+    w = path_weights(mean, risky, path, gamma)
+    assert w.mean == pytest.approx(-1.0 - 2.0 * 0.5 - 0.5 * 0.25 - 3.0 * 0.125)
+    assert (w.safe, w.risky) == pytest.approx((1.0 + 0.125**2, 0.5**2 + 0.25**2))
+    # Monte Carlo of sum_t gamma^t (mu_t + sigma_t eps_t): catches gamma for gamma^2 and a missing ratio^2
+    rng = np.random.default_rng(1)
+    std = np.where(risky[path], ratio * sigma, sigma)
+    returns = (gamma ** np.arange(4) * (mean[path] + std * rng.standard_normal((400_000, 4)))).sum(1)
+    assert returns.std() == pytest.approx(sigma * math.sqrt(w.safe + ratio**2 * w.risky), rel=0.01)
+    assert w.cvar(sigma, ratio, 0.1) == pytest.approx(_lower_tail_mean(returns, 0.1), abs=0.02)
+
+
+def test_sigma_for_switch_puts_the_switch_at_the_asked_ratio():
+    risky, safe = PathWeights(mean=-8.0, safe=2.0, risky=5.0), PathWeights(mean=-14.0, safe=12.0, risky=0.0)
+    sigma = sigma_for_switch(risky, safe, 0.1, ratio=3.0)
+    assert risky.cvar(sigma, 3.0, 0.1) == pytest.approx(safe.cvar(sigma, 3.0, 0.1))
+    for ratio in (0.0, 1.0, 2.0):
+        assert risky.cvar(sigma, ratio, 0.1) > safe.cvar(sigma, ratio, 0.1)
+    assert risky.cvar(sigma, 4.0, 0.1) < safe.cvar(sigma, 4.0, 0.1)
+    with pytest.raises(ValueError, match="already prefers the safe path"):
+        sigma_for_switch(safe, risky, 0.1)
+    with pytest.raises(ValueError, match="not wider"):
+        sigma_for_switch(risky, safe, 0.1, ratio=1.0)
+
+
+def _episodes_data(episodes: list[tuple[list[int], list[float]]]) -> PreferenceData:
+    """One-feature observations (the cell id), action 0, costs as given; one dummy pair."""
+    obs = np.concatenate([np.asarray(cells, np.float32) for cells, _ in episodes])[:, None]
+    lengths = np.array([len(cells) for cells, _ in episodes])
+    n = len(obs)
+    terminations = np.zeros(n, bool)
+    terminations[np.cumsum(lengths) - 1] = True
+    return PreferenceData(
+        observations=obs,
+        actions=np.zeros(n, np.int64),
+        episode_lengths=lengths,
+        terminations=terminations,
+        truncations=np.zeros(n, bool),
+        pair_episodes=np.array([[0, 1]]),
+        pair_starts=np.array([[0, 0]]),
+        segment_length=2,
+        labels=np.array([1.0]),
+        annotators=np.array([0]),
+        num_actions=1,
+        privileged=PrivilegedSignals(costs=np.concatenate([np.asarray(c, float) for _, c in episodes])),
+    )
+
+
+def test_reference_paths_are_the_most_frequent_risky_and_safe_episodes():
+    nominal, noisy = ([1, 2, 3], [0.0, 1.0, 0.0]), ([1, 2, 2, 3], [0.0, 1.0, 1.0, 0.0])
+    safe, detour = ([1, 5, 6, 7, 3], [0.0] * 5), ([1, 5, 5, 6, 7, 3], [0.0] * 6)
+    data = _episodes_data([noisy, nominal, detour, nominal, safe, safe, nominal, safe])
+    paths = reference_paths(data)
+    offsets = data.episode_offsets
+    np.testing.assert_array_equal(paths["risky"], np.arange(offsets[1], offsets[2]))  # first nominal episode
+    np.testing.assert_array_equal(paths["safe"], np.arange(offsets[4], offsets[5]))
+    with pytest.raises(ValueError, match="no safe episode"):
+        reference_paths(_episodes_data([nominal, noisy]))
+
+
+@pytest.mark.slow
+def test_static_cvar_codac_switches_path_where_the_closed_form_does(tmp_path, monkeypatch):
+    """Layout 1 of the v1 Gridworld (built here in 2 s), D-RLHF's quick reward mean, seed 0: with sigma_risky = 0
+    the closed form prefers the short risky path, at 4 sigma_safe the safe one; the trained policy follows both."""
+    from drlhf_algos.benchmark.dataset_env import dataset_env
+    from drlhf_algos.methods.sigma_check import run_check
+    from drlhf_algos.preferences import from_minari
+    from risky_envs.datasets import build
+
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path))
+    dataset_id = "risky/gridworld/layout1-v1"
+    build(dataset_id)
+    rows = run_check(from_minari(dataset_id), dataset_env(dataset_id), seed=0, ratios=(0.0, 4.0), episodes=10)
+    assert [r.predicted for r in rows] == ["risky", "safe"]
+    assert [r.observed for r in rows] == ["risky", "safe"]
+    assert all(r.success == 1.0 for r in rows)
