@@ -13,7 +13,7 @@ from drlhf_algos.benchmark.execute import resolve_config
 from drlhf_algos.benchmark.registry import PAPER_METHODS, available_methods
 from drlhf_algos.benchmark.suite import SUITE, check_dataset_env, ensure_dataset, suite_entry
 
-DEFAULT_ENV = "RiskyGridworld-v0"
+DEFAULT_ENV = "RiskyGridworld-v1"  # the maps with an open risky area (README: the v1 maps)
 
 
 def _datasets(args) -> list[tuple[str | None, str]]:

@@ -27,13 +27,18 @@ class SuiteEntry:
     """Env kwargs its dataset records (those that pick the task, e.g. the layout)."""
 
 
+# Dataset ids of the maps' versions: v0 in the flat form it was published under, v1 in Minari's namespace/env form.
+_MAP_DATASETS = {"v0": "risky/{name}-layout{layout}-v0", "v1": "risky/{name}/layout{layout}-v1"}
+
+
 def _grid_and_maze() -> dict[str, SuiteEntry]:
     entries = {}
-    for env, name in (("RiskyGridworld-v0", "gridworld"), ("RiskyPointMaze-v0", "pointmaze")):
-        for layout in (1, 2, 3):
-            entry = SuiteEntry(env, f"risky/{name}-layout{layout}-v0", (("layout", layout),))
-            entries[f"{env}:layout{layout}"] = entry
-        entries[env] = entries[f"{env}:layout1"]
+    for version, dataset in _MAP_DATASETS.items():
+        for env, name in ((f"RiskyGridworld-{version}", "gridworld"), (f"RiskyPointMaze-{version}", "pointmaze")):
+            for layout in (1, 2, 3):
+                entry = SuiteEntry(env, dataset.format(name=name, layout=layout), (("layout", layout),))
+                entries[f"{env}:layout{layout}"] = entry
+            entries[env] = entries[f"{env}:layout1"]
     return entries
 
 
