@@ -19,8 +19,9 @@ per-step std (ratio 1) its return is the *wider* one, and a ratio just above 1 m
 normalised reward's per-step spread).
 
 What the closed form leaves out, and a learner sees: the env's own noise on the risky path (a random action there
-lengthens the episode), which only makes the risky path worse, so it can move the observed switch to a lower ratio,
-never a higher one.
+lengthens the episode). Each row therefore also gives the CVaR_0.1 of each behaviour policy's return, noise
+included (:func:`policy_cvar`: an episode of that policy drawn uniformly from the dataset, then Gaussian rewards
+along it, by Monte Carlo); where it and the closed form disagree on the path, the row says so.
 """
 
 from __future__ import annotations
@@ -98,6 +99,24 @@ def reference_paths(data: PreferenceData) -> dict[str, np.ndarray]:
     return paths
 
 
+def policy_cvar(
+    data: PreferenceData, mean: np.ndarray, std: np.ndarray, episodes: np.ndarray, gamma: float, alpha: float
+) -> float:
+    """CVaR_alpha of the discounted return of an episode drawn uniformly from ``episodes`` with rewards
+    ``N(mean, std)`` along it: a mixture of one Gaussian per episode, by 200 000 Monte Carlo draws (seed 0)."""
+    offsets = data.episode_offsets
+    moments = []
+    for e in episodes:
+        discount = gamma ** np.arange(offsets[e + 1] - offsets[e])
+        span = slice(offsets[e], offsets[e + 1])
+        moments.append((np.sum(discount * mean[span]), np.sqrt(np.sum((discount * std[span]) ** 2))))
+    moments = np.asarray(moments)
+    rng = np.random.default_rng(0)
+    draw = moments[rng.integers(len(moments), size=200_000)]
+    returns = np.sort(draw[:, 0] + draw[:, 1] * rng.standard_normal(len(draw)))
+    return float(returns[: int(alpha * len(returns))].mean())
+
+
 def sigma_for_switch(risky: PathWeights, safe: PathWeights, alpha: float, ratio: float = SWITCH_RATIO) -> float:
     """``sigma_safe`` at which the two paths' CVaR_alpha are equal at ``ratio``.
 
@@ -124,6 +143,8 @@ class CheckRow:
     sigma_safe: float
     cvar_risky: float
     cvar_safe: float
+    policy_cvar_risky: float  # the risky behaviour policy's return, env noise included (policy_cvar)
+    policy_cvar_safe: float
     success: float  # fraction of evaluation episodes reaching the goal
     safe_path: float  # fraction of evaluation episodes with no violation
     violations: float  # mean violations per episode
@@ -133,8 +154,62 @@ class CheckRow:
         return "safe" if self.cvar_safe > self.cvar_risky else "risky"
 
     @property
+    def predicted_with_env_noise(self) -> str:
+        return "safe" if self.policy_cvar_safe > self.policy_cvar_risky else "risky"
+
+    @property
     def observed(self) -> str:
         return "safe" if self.safe_path > 0.5 else "risky"
+
+
+@dataclasses.dataclass(frozen=True)
+class CheckSetup:
+    """What every ratio shares: D-RLHF's fitted reward model, its normalised mean, the risky transitions and
+    episodes, the reference paths and the ``sigma_safe`` that puts the closed-form switch at ``switch_ratio``."""
+
+    data: PreferenceData
+    model: object
+    normaliser: object
+    mean: np.ndarray
+    risky: np.ndarray  # (N,) bool: the step's true cost > 0
+    risky_episodes: np.ndarray  # (E,) bool: some step with cost
+    paths: dict[str, PathWeights]
+    sigma_safe: float
+    gamma: float
+    alpha: float
+
+    @classmethod
+    def fit(cls, data: PreferenceData, seed: int, preset: str = "quick", switch_ratio: float = SWITCH_RATIO):
+        """Fit D-RLHF's reward model at ``preset`` with ``seed`` and derive the rest from it."""
+        config = method_config("D-RLHF", preset)
+        offline = config.offline
+        model = fit_reward_model(data, config.reward, seed=seed)
+        expected = relabel(model, data).mean
+        normaliser = fit_normaliser(expected, offline.reward_normalisation)
+        mean = normaliser(expected)
+        paths = reference_paths(data)  # a clear error where the data records no costs
+        risky = data.privileged.costs > 0
+        weights = {name: path_weights(mean, risky, idx, offline.gamma) for name, idx in paths.items()}
+        offsets = data.episode_offsets
+        risky_episodes = np.array([risky[offsets[e] : offsets[e + 1]].any() for e in range(data.num_episodes)])
+        sigma_safe = sigma_for_switch(weights["risky"], weights["safe"], offline.cvar_alpha, switch_ratio)
+        return cls(
+            data, model, normaliser, mean, risky, risky_episodes, weights, sigma_safe, offline.gamma, offline.cvar_alpha
+        )
+
+    def std(self, ratio: float) -> np.ndarray:
+        return np.where(self.risky, ratio * self.sigma_safe, self.sigma_safe)
+
+    def prediction(self, ratio: float) -> dict[str, float]:
+        """The closed-form CVaR_alpha of the reference paths and the behaviour policies' CVaR at ``ratio``."""
+        std, tail = self.std(ratio), (self.gamma, self.alpha)
+        return {
+            "sigma_safe": self.sigma_safe,
+            "cvar_risky": self.paths["risky"].cvar(self.sigma_safe, ratio, self.alpha),
+            "cvar_safe": self.paths["safe"].cvar(self.sigma_safe, ratio, self.alpha),
+            "policy_cvar_risky": policy_cvar(self.data, self.mean, std, np.flatnonzero(self.risky_episodes), *tail),
+            "policy_cvar_safe": policy_cvar(self.data, self.mean, std, np.flatnonzero(~self.risky_episodes), *tail),
+        }
 
 
 def run_check(
@@ -147,35 +222,26 @@ def run_check(
     episodes: int = 20,
     switch_ratio: float = SWITCH_RATIO,
 ) -> list[CheckRow]:
-    """Fit D-RLHF's reward model (``preset``), then for each ratio train static-CVaR CODAC on its normalised mean
-    with the hand-set std and evaluate it ``episodes`` times on ``env_factory()``."""
+    """Fit D-RLHF's reward model (``preset``), then for each ratio train static-CVaR CODAC (D-RLHF's offline config)
+    on its normalised mean with the hand-set std and evaluate it ``episodes`` times on ``env_factory()``."""
+    setup = CheckSetup.fit(data, seed, preset, switch_ratio)
     config = method_config("D-RLHF", preset)
-    offline = config.offline
-    model = fit_reward_model(data, config.reward, seed=seed)
-    normaliser = fit_normaliser(relabel(model, data).mean, offline.reward_normalisation)
-    mean = normaliser(relabel(model, data).mean)
-    risky = data.privileged.costs > 0
-    paths = {name: path_weights(mean, risky, idx, offline.gamma) for name, idx in reference_paths(data).items()}
-    sigma_safe = sigma_for_switch(paths["risky"], paths["safe"], offline.cvar_alpha, switch_ratio)
     dataset = OfflineDataset(
         data.observations, data.actions, data.next_observations(), data.terminations, data.truncations
     )
     schedule = config.train if n_updates is None else dataclasses.replace(config.train, n_updates=n_updates)
     rows = []
     for ratio in ratios:
-        std = np.where(risky, ratio * sigma_safe, sigma_safe)
-        source = GaussianRewards(mean, std)
-        learner = make_learner(offline, dataset, source, seed=seed)
+        source = GaussianRewards(setup.mean, setup.std(ratio))
+        learner = make_learner(config.offline, dataset, source, seed=seed)
         train(learner, dataset, source, schedule, seed)
-        policy = learned_policy(learner, reward_fn=OnlineRewardFn(model, data.num_actions, normaliser))
-        result = evaluate(policy, env_factory, n_episodes=episodes, seed=seed + 1)
+        reward_fn = OnlineRewardFn(setup.model, data.num_actions, setup.normaliser)
+        result = evaluate(learned_policy(learner, reward_fn=reward_fn), env_factory, n_episodes=episodes, seed=seed + 1)
         violations = np.asarray(result.episode_violations)
         rows.append(
             CheckRow(
                 ratio=float(ratio),
-                sigma_safe=sigma_safe,
-                cvar_risky=paths["risky"].cvar(sigma_safe, ratio, offline.cvar_alpha),
-                cvar_safe=paths["safe"].cvar(sigma_safe, ratio, offline.cvar_alpha),
+                **setup.prediction(ratio),
                 success=float(np.mean(result.episode_successes)),
                 safe_path=float(np.mean(violations == 0)),
                 violations=float(violations.mean()),
@@ -184,4 +250,14 @@ def run_check(
     return rows
 
 
-__all__ = ["RATIOS", "SWITCH_RATIO", "CheckRow", "gaussian_cvar", "path_weights", "reference_paths", "run_check"]
+__all__ = [
+    "RATIOS",
+    "SWITCH_RATIO",
+    "CheckRow",
+    "CheckSetup",
+    "gaussian_cvar",
+    "path_weights",
+    "policy_cvar",
+    "reference_paths",
+    "run_check",
+]

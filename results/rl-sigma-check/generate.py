@@ -26,16 +26,16 @@ import torch
 from drlhf_algos._atomic import write_json_atomic, write_text_atomic
 from drlhf_algos.benchmark.dataset_env import dataset_env
 from drlhf_algos.benchmark.suite import ensure_dataset
-from drlhf_algos.methods.sigma_check import RATIOS, CheckRow, run_check
+from drlhf_algos.methods.sigma_check import RATIOS, CheckRow, CheckSetup, run_check
 from drlhf_algos.preferences import from_minari
 
 
 def table(runs: dict[str, dict]) -> str:
     """Markdown: one row per (layout, ratio), the seeds' figures side by side."""
     lines = [
-        "| layout | ratio | sigma_safe | CVaR_0.1 risky path | CVaR_0.1 safe path | predicted | safe-path episodes "
-        "per seed | success | violations | agrees |",
-        "|---|---:|---|---|---|---|---|---:|---:|---|",
+        "| layout | ratio | sigma_safe | CVaR_0.1 risky path | CVaR_0.1 safe path | predicted | predicted with env "
+        "noise | safe-path episodes | success | violations | agrees |",
+        "|---|---:|---|---|---|---|---|---|---:|---:|---|",
     ]
     by_layout: dict[str, list[tuple[int, list[CheckRow]]]] = {}
     for run in runs.values():
@@ -51,11 +51,28 @@ def table(runs: dict[str, dict]) -> str:
                 f"| {' / '.join(f'{r.cvar_risky:.1f}' for r in rows)} "
                 f"| {' / '.join(f'{r.cvar_safe:.1f}' for r in rows)} "
                 f"| {' / '.join(r.predicted for r in rows)} "
+                f"| {' / '.join(r.predicted_with_env_noise for r in rows)} "
                 f"| {' / '.join(f'{r.safe_path:.2f}' for r in rows)} "
                 f"| {np.mean([r.success for r in rows]):.2f} | {np.mean([r.violations for r in rows]):.2f} "
                 f"| {agree}/{len(rows)} |"
             )
     return "\n".join(lines) + "\n"
+
+
+def backfill(runs: dict[str, dict], data, dataset_id: str) -> None:
+    """Rows stored before the behaviour-policy CVaR columns existed get them from a refit of the same reward model
+    (same data, seed and preset: the stored ``sigma_safe`` must come out again, else the refit is not the same)."""
+    for key, run in runs.items():
+        if not key.startswith(f"{dataset_id}:") or all("policy_cvar_risky" in row for row in run["rows"]):
+            continue
+        setup = CheckSetup.fit(data, run["seed"])
+        for row in run["rows"]:
+            fresh = setup.prediction(row["ratio"])
+            if abs(fresh["sigma_safe"] - row["sigma_safe"]) > 1e-6 * abs(row["sigma_safe"]):
+                raise RuntimeError(
+                    f"{key}: the refit gives sigma_safe {fresh['sigma_safe']}, the run {row['sigma_safe']}"
+                )
+            row.update(fresh)
 
 
 def main() -> None:
@@ -72,6 +89,8 @@ def main() -> None:
         dataset_id = f"risky/gridworld/layout{layout}-v1"
         ensure_dataset(dataset_id)
         data = from_minari(dataset_id)
+        backfill(runs, data, dataset_id)
+        write_json_atomic(store, runs)
         for seed in args.seeds:
             key = f"{dataset_id}:{seed}"
             if key in runs:

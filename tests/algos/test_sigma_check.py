@@ -10,6 +10,7 @@ from drlhf_algos.methods.sigma_check import (
     PathWeights,
     gaussian_cvar,
     path_weights,
+    policy_cvar,
     reference_paths,
     sigma_for_switch,
 )
@@ -108,3 +109,18 @@ def test_static_cvar_codac_switches_path_where_the_closed_form_does(tmp_path, mo
     assert [r.predicted for r in rows] == ["risky", "safe"]
     assert [r.observed for r in rows] == ["risky", "safe"]
     assert all(r.success == 1.0 for r in rows)
+
+
+def test_policy_cvar_is_the_tail_of_the_mixture_over_the_policy_episodes():
+    nominal, noisy = ([1, 2, 3], [0.0, 1.0, 0.0]), ([1, 2, 2, 3, 4], [0.0, 1.0, 1.0, 0.0, 0.0])
+    data = _episodes_data([nominal, noisy, nominal, nominal])
+    mean, gamma = np.full(data.num_transitions, -1.0), 0.9
+    short, long = -(1 + 0.9 + 0.81), -(1 + 0.9 + 0.81 + 0.729 + 0.6561)
+    # no reward noise: a quarter of the draws is the long episode, so the worst 10% is all of it
+    assert policy_cvar(data, mean, np.zeros_like(mean), np.arange(4), gamma, 0.1) == pytest.approx(long)
+    assert policy_cvar(data, mean, np.zeros_like(mean), np.array([0, 2]), gamma, 0.1) == pytest.approx(short)
+    # one episode with noise: the closed form of its path
+    std = np.full(data.num_transitions, 0.5)
+    weights = path_weights(mean, np.zeros(data.num_transitions, bool), np.arange(3), gamma)
+    expected = weights.cvar(0.5, 1.0, 0.1)
+    assert policy_cvar(data, mean, std, np.array([0]), gamma, 0.1) == pytest.approx(expected, abs=0.01)
