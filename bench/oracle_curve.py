@@ -6,7 +6,8 @@ a cut-off run still leaves its curve. It is the check that the offline learner c
 measurement that sizes the quick budget.
 
     MINARI_DATASETS_PATH=... PYTHONPATH=. python bench/oracle_curve.py --dataset risky/pointmaze-layout1-v0 \\
-        --learner codac --objective static_cvar --updates 4000 --every 500 [--entropy-alpha auto] [--compile]
+        --learner codac --objective static_cvar --updates 4000 --every 500 [--entropy-alpha auto] [--compile] \\
+        [--normalise cost]
 """
 
 from __future__ import annotations
@@ -20,7 +21,8 @@ from reward_normalisation import offline_setup, rollouts
 
 import risky_envs  # noqa: F401  (registers the envs)
 from drlhf_algos.methods.presets import CODAC, CQL, TRAIN
-from drlhf_algos.offline import FixedRewards, learned_policy, make_learner, train
+from drlhf_algos.offline import FixedRewards, learned_policy, make_learner, normalise_rewards, train
+from drlhf_algos.offline.normalise import NORMALISATIONS
 
 
 def main():
@@ -30,14 +32,19 @@ def main():
     parser.add_argument("--objective", default="static_cvar", choices=("expectation", "cvar", "static_cvar"))
     parser.add_argument("--entropy-alpha", default=None, help="a number, or 'auto' (tuned); default: the preset's")
     parser.add_argument("--compile", action="store_true")
+    parser.add_argument(
+        "--normalise", default="none", choices=NORMALISATIONS, help="map the true rewards as learned ones are mapped"
+    )
     parser.add_argument("--updates", type=int, default=4000)
     parser.add_argument("--every", type=int, default=500)
     parser.add_argument("--episodes", type=int, default=10)
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
+    if args.normalise != "none" and args.learner == "codac" and args.objective == "static_cvar":
+        parser.error("--normalise with static CVaR: the policy's threshold would move by the env's raw rewards")
     torch.set_num_threads(1)
     data, make_env, dataset, bounds = offline_setup(args.dataset)
-    rewards = FixedRewards(data.privileged.rewards)
+    rewards, normaliser = normalise_rewards(FixedRewards(data.privileged.rewards), args.normalise)
     config = {"cql": CQL, "codac": CODAC}[args.learner]["quick"]
     changes = {"compile": args.compile}
     if args.learner == "codac":
@@ -47,7 +54,11 @@ def main():
     config = dataclasses.replace(config, **changes)
     learner = make_learner(config, dataset, rewards, seed=args.seed, **bounds)
     schedule = dataclasses.replace(TRAIN["quick"], n_updates=args.updates, checkpoint_every=args.updates)
-    print(f"{args.dataset}, true rewards: {args.learner} {changes}, batch {schedule.batch_size}, seed {args.seed}")
+    print(
+        f"{args.dataset}, true rewards ({args.normalise}: {normaliser.record()['formula']} with offset "
+        f"{normaliser.offset:.3g}, scale {normaliser.scale:.3g}): {args.learner} {changes}, "
+        f"batch {schedule.batch_size}, seed {args.seed}"
+    )
     clock, last = time.perf_counter(), {}
 
     def on_update(step, metrics):
