@@ -96,7 +96,11 @@ def test_reference_paths_are_the_most_frequent_risky_and_safe_episodes():
 @pytest.mark.slow
 def test_static_cvar_codac_switches_path_where_the_closed_form_does(tmp_path, monkeypatch):
     """Layout 1 of the v1 Gridworld (built here in 2 s), D-RLHF's quick reward mean, seed 0: with sigma_risky = 0
-    the closed form prefers the short risky path, at 4 sigma_safe the safe one; the trained policy follows both."""
+    the closed form prefers the short risky path, at 4 sigma_safe the safe one; the trained policy follows both.
+
+    Seed 0 is the one seed of four on which the learner follows the closed form at every ratio at the quick budget
+    (results/rl-sigma-check): this guards the whole chain (reward mean, hand-set std, sampled rewards, static-CVaR
+    critic and policy) against regressions; it is not evidence that the learner is reliable across seeds."""
     from drlhf_algos.benchmark.dataset_env import dataset_env
     from drlhf_algos.methods.sigma_check import run_check
     from drlhf_algos.preferences import from_minari
