@@ -34,7 +34,7 @@ import numpy as np
 import torch
 
 from drlhf_algos.evaluation import evaluate
-from drlhf_algos.methods.presets import method_config
+from drlhf_algos.methods.presets import MethodConfig, method_config
 from drlhf_algos.methods.rollouts import OnlineRewardFn
 from drlhf_algos.offline import GaussianRewards, OfflineDataset, learned_policy, make_learner, train
 from drlhf_algos.offline.normalise import fit_normaliser
@@ -175,8 +175,7 @@ class CheckSetup:
     risky_episodes: np.ndarray  # (E,) bool: some step with cost
     paths: dict[str, PathWeights]
     sigma_safe: float
-    gamma: float
-    alpha: float
+    config: MethodConfig  # D-RLHF's config at the preset: its offline learner is the one the check trains
 
     @classmethod
     def fit(cls, data: PreferenceData, seed: int, preset: str = "quick", switch_ratio: float = SWITCH_RATIO):
@@ -193,9 +192,15 @@ class CheckSetup:
         offsets = data.episode_offsets
         risky_episodes = np.array([risky[offsets[e] : offsets[e + 1]].any() for e in range(data.num_episodes)])
         sigma_safe = sigma_for_switch(weights["risky"], weights["safe"], offline.cvar_alpha, switch_ratio)
-        return cls(
-            data, model, normaliser, mean, risky, risky_episodes, weights, sigma_safe, offline.gamma, offline.cvar_alpha
-        )
+        return cls(data, model, normaliser, mean, risky, risky_episodes, weights, sigma_safe, config)
+
+    @property
+    def gamma(self) -> float:
+        return self.config.offline.gamma
+
+    @property
+    def alpha(self) -> float:
+        return self.config.offline.cvar_alpha
 
     def std(self, ratio: float) -> np.ndarray:
         return np.where(self.risky, ratio * self.sigma_safe, self.sigma_safe)
@@ -225,7 +230,7 @@ def run_check(
     """Fit D-RLHF's reward model (``preset``), then for each ratio train static-CVaR CODAC (D-RLHF's offline config)
     on its normalised mean with the hand-set std and evaluate it ``episodes`` times on ``env_factory()``."""
     setup = CheckSetup.fit(data, seed, preset, switch_ratio)
-    config = method_config("D-RLHF", preset)
+    config = setup.config
     dataset = OfflineDataset(
         data.observations, data.actions, data.next_observations(), data.terminations, data.truncations
     )

@@ -43,8 +43,8 @@ def table(runs: dict[str, dict]) -> str:
         by_layout.setdefault(run["layout"], []).append((run["seed"], rows))
     for layout, seeds in sorted(by_layout.items()):
         seeds.sort()
-        for i, ratio in enumerate(seeds[0][1][j].ratio for j in range(len(seeds[0][1]))):
-            rows = [s[1][i] for s in seeds]
+        for i, first in enumerate(seeds[0][1]):
+            ratio, rows = first.ratio, [s[1][i] for s in seeds]
             agree = sum(r.predicted == r.observed for r in rows)
             lines.append(
                 f"| {layout} | {ratio:g} | {' / '.join(f'{r.sigma_safe:.2f}' for r in rows)} "
