@@ -13,7 +13,7 @@ from .data import OfflineDataset
 from .normalise import NormalisedRewards, RewardNormaliser, fit_normaliser, normalise_rewards
 from .policies import StaticCVaRPolicy, load_policy
 from .reward_source import FixedRewards, GaussianRewards, MeanRewards, RewardSource
-from .trainer import NonFiniteLossError, train
+from .trainer import NonFiniteLossError, train, train_population
 
 __all__ = [
     "CODACConfig",
@@ -34,4 +34,5 @@ __all__ = [
     "make_learner",
     "normalise_rewards",
     "train",
+    "train_population",
 ]

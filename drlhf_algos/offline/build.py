@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import numbers
+from collections.abc import Sequence
+
 import numpy as np
 
 from .codac import CODAC
@@ -17,8 +20,8 @@ from .static_cvar import threshold_range_from_data
 def make_learner(
     config: CQLConfig,
     dataset: OfflineDataset,
-    rewards: RewardSource,
-    seed: int = 0,
+    rewards: RewardSource | Sequence[RewardSource],
+    seed: int | Sequence[int] = 0,
     action_low=None,
     action_high=None,
     n_actions: int | None = None,
@@ -27,11 +30,28 @@ def make_learner(
     """CQL / CODAC for continuous actions (box ``[action_low, action_high]``, default [-1, 1]) or their discrete
     variants (``n_actions`` defaults to the largest action in the data + 1). For static CVaR without a
     ``threshold_range`` in the config, the range comes from the data's returns-to-go under draws of ``rewards``
-    (see ``threshold_range_from_data``; its generator is seeded with ``seed`` and separate from training's)."""
+    (see ``threshold_range_from_data``; its generator is seeded with ``seed`` and separate from training's).
+
+    A sequence of seeds (discrete actions only) gives a population learner for ``train_population``; ``rewards``
+    is then one source for all seeds or one per seed, and static CVaR gets each seed's range from its own."""
     is_codac = isinstance(config, CODACConfig)
+    population = not isinstance(seed, numbers.Integral)
+    if population and not dataset.discrete:
+        raise ValueError(
+            "a population of seeds is built for discrete actions only: the continuous learners are FLOP-bound at "
+            "their shapes, where stacking seeds saves nothing (see drlhf_algos.offline.discrete); train each seed"
+        )
     threshold_range = None
-    if is_codac and config.objective == "static_cvar":
-        threshold_range = config.threshold_range or threshold_range_from_data(dataset, rewards, config.gamma, seed=seed)
+    if is_codac and config.objective == "static_cvar" and config.threshold_range is None:
+        if population:
+            sources = list(rewards) if isinstance(rewards, Sequence) else [rewards] * len(seed)
+            if len(sources) != len(seed):
+                raise ValueError(f"{len(sources)} reward sources for {len(seed)} seeds")
+            threshold_range = [
+                threshold_range_from_data(dataset, r, config.gamma, seed=s) for s, r in zip(seed, sources, strict=True)
+            ]
+        else:
+            threshold_range = threshold_range_from_data(dataset, rewards, config.gamma, seed=seed)
     if dataset.discrete:
         n_actions = n_actions or dataset.action_dim
         if is_codac:

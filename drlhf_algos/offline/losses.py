@@ -38,8 +38,11 @@ def conservative_penalty(ood_values: torch.Tensor, data_values: torch.Tensor, te
 
 
 def lagrange_multiplier_loss(log_multiplier: torch.Tensor, penalty: torch.Tensor, threshold: float) -> torch.Tensor:
-    """Dual loss for the CQL Lagrange multiplier: minimising it raises the multiplier while penalty > threshold."""
-    return -(log_multiplier.exp() * (penalty.detach() - threshold)).mean()
+    """Dual loss for the CQL Lagrange multiplier: minimising it raises the multiplier while penalty > threshold.
+
+    Summed over independent multipliers (one per seed of a population), so each gets the gradient it gets alone.
+    """
+    return -(log_multiplier.exp() * (penalty.detach() - threshold)).sum()
 
 
 def entropy_temperature_loss(log_alpha: torch.Tensor, log_prob: torch.Tensor, target_entropy: float) -> torch.Tensor:

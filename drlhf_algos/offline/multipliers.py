@@ -10,8 +10,9 @@ from .losses import entropy_temperature_loss, lagrange_multiplier_loss
 
 
 class _LogScalar:
-    def __init__(self, initial: float, lr: float, device: str | torch.device = "cpu"):
-        self.log_value = torch.tensor(math.log(initial), device=device, requires_grad=True)
+    def __init__(self, initial: float, lr: float, device: str | torch.device = "cpu", shape: tuple[int, ...] = ()):
+        # shape (S,): one independent value per seed of a population (Adam is elementwise, so each moves as alone)
+        self.log_value = torch.full(shape, math.log(initial), device=device, requires_grad=True)
         self.optimizer = torch.optim.Adam([self.log_value], lr=lr, fused=True)
 
     @property
@@ -76,9 +77,15 @@ class LagrangeMultiplier(_LogScalar):
     """
 
     def __init__(
-        self, threshold: float, lr: float, maximum: float, initial: float = 1.0, device: str | torch.device = "cpu"
+        self,
+        threshold: float,
+        lr: float,
+        maximum: float,
+        initial: float = 1.0,
+        device: str | torch.device = "cpu",
+        shape: tuple[int, ...] = (),
     ):
-        super().__init__(min(initial, maximum), lr, device)
+        super().__init__(min(initial, maximum), lr, device, shape)
         self.threshold, self.log_maximum = threshold, math.log(maximum)
 
     def update(self, penalty: torch.Tensor) -> None:

@@ -124,15 +124,16 @@ class QuantileEnsemble(nn.Module):
         self.register_buffer("cosine_freqs", math.pi * torch.arange(N_COSINES, dtype=torch.float32))
 
     def forward(self, x: torch.Tensor, taus: torch.Tensor) -> torch.Tensor:
-        """x (B, in_dim), taus (B, N) -> quantiles (E, B, N, out_dim); out_dim is squeezed when it is 1."""
-        batch, n_taus = taus.shape
-        assert x.shape[0] == batch, f"x has {x.shape[0]} rows, taus {batch}"
+        """x (B, in_dim) and taus (B, N) shared by every member, or (E, B, in_dim) and (E, B, N) one per member
+        -> quantiles (E, B, N, out_dim); out_dim is squeezed when it is 1."""
+        batch, n_taus = taus.shape[-2:]
+        assert x.shape[:-1] == taus.shape[:-1], f"x has rows {tuple(x.shape[:-1])}, taus {tuple(taus.shape[:-1])}"
         with _matmul_precision(x, self.bf16):
             return self._forward(x, taus, batch, n_taus).float()
 
     def _forward(self, x: torch.Tensor, taus: torch.Tensor, batch: int, n_taus: int) -> torch.Tensor:
         state = self.base(x)  # (E, B, H)
-        cosines = torch.cos(taus.reshape(-1, 1) * self.cosine_freqs)  # (B*N, 64)
+        cosines = torch.cos(taus.reshape(*taus.shape[:-2], -1, 1) * self.cosine_freqs)  # ([E,] B*N, 64)
         tau = self.tau_embed(cosines).view(self.n_members, batch, n_taus, -1)  # (E, B, N, H)
         merged = (state.unsqueeze(2) * tau).view(self.n_members, batch * n_taus, -1)  # (E, B*N, H)
         out = self.head(merged).view(self.n_members, batch, n_taus, self.out_dim)

@@ -54,11 +54,15 @@ def threshold_range_from_data(
 
 
 class ThresholdScaler(torch.nn.Module):
-    """Samples thresholds in ``[low, high]`` and maps them to the network input scale [-1, 1]."""
+    """Samples thresholds in ``[low, high]`` and maps them to the network input scale [-1, 1].
 
-    def __init__(self, low: float, high: float):
+    ``low`` and ``high`` are floats, or one per seed of a population (bounds (S, 2); thresholds then (S, B)).
+    """
+
+    def __init__(self, low, high):
         super().__init__()
-        self.register_buffer("bounds", torch.tensor([low, high], dtype=torch.float32))
+        bounds = torch.stack([torch.as_tensor(low, dtype=torch.float32), torch.as_tensor(high, dtype=torch.float32)])
+        self.register_buffer("bounds", bounds.movedim(0, -1).contiguous())
 
     @property
     def low(self) -> float:
@@ -69,14 +73,20 @@ class ThresholdScaler(torch.nn.Module):
         return float(self.bounds[1])
 
     def sample(self, n: int) -> torch.Tensor:
-        return self.bounds[0] + (self.bounds[1] - self.bounds[0]) * torch.rand(n, device=self.bounds.device)
+        return self.scale(torch.rand(n, device=self.bounds.device))
+
+    def scale(self, uniforms: torch.Tensor) -> torch.Tensor:
+        """Thresholds ``low + (high - low) * u`` from uniforms u ((B,), or (S, B) for a population)."""
+        low, high = self.bounds[..., :1], self.bounds[..., 1:]
+        return low + (high - low) * uniforms
 
     def grid(self, n: int) -> torch.Tensor:
         return torch.linspace(self.low, self.high, n, device=self.bounds.device)
 
     def augment(self, x: torch.Tensor, threshold: torch.Tensor) -> torch.Tensor:
-        """Append the scaled threshold (B,) to x (B, d) -> (B, d + 1)."""
-        scaled = 2 * (threshold - self.bounds[0]) / (self.bounds[1] - self.bounds[0]) - 1
+        """Append the scaled threshold ((B,), or (S, B)) to x ((B, d), or (S, B, d)) -> ([S,] B, d + 1)."""
+        low, high = self.bounds[..., :1], self.bounds[..., 1:]
+        scaled = 2 * (threshold - low) / (high - low) - 1
         return torch.cat([x, scaled.unsqueeze(-1)], dim=-1)
 
 

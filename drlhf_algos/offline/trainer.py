@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Protocol
 
@@ -54,10 +54,14 @@ def _restore_rng(rng: np.random.Generator, plain: dict) -> None:
 
 
 def save_checkpoint(path: Path, step: int, learner: Learner, rng: np.random.Generator) -> None:
-    state = {"step": step, "learner": learner.state_dict(), "torch_rng": torch.get_rng_state()}
-    state["numpy_rng"] = _rng_state_plain(rng)
-    if torch.cuda.is_available():
-        state["cuda_rng"] = torch.cuda.get_rng_state_all()
+    cuda = torch.cuda.get_rng_state_all() if torch.cuda.is_available() else None
+    _write_checkpoint(path, step, learner.state_dict(), torch.get_rng_state(), rng, cuda)
+
+
+def _write_checkpoint(path: Path, step: int, learner_state: dict, torch_rng, rng: np.random.Generator, cuda=None):
+    state = {"step": step, "learner": learner_state, "torch_rng": torch_rng, "numpy_rng": _rng_state_plain(rng)}
+    if cuda is not None:
+        state["cuda_rng"] = cuda
     with atomic_path(path) as tmp:
         torch.save(state, tmp)
 
@@ -119,6 +123,95 @@ def train(
     if progress is not None:
         progress.close()
     return metrics
+
+
+def train_population(
+    learner,
+    dataset: OfflineDataset,
+    rewards: RewardSource | Sequence[RewardSource],
+    config: TrainConfig,
+    run_dirs: Sequence[str | os.PathLike] | None = None,
+    on_update: Callable[[int, dict[str, list[float]]], None] | None = None,
+) -> dict[str, list[float]]:
+    """``train`` for a population learner (a discrete learner built with a sequence of seeds), all seeds at once.
+
+    Seed s draws its batch indices and reward samples from ``np.random.default_rng(seeds[s])`` and its learner's
+    random numbers from its own generator, in the order ``train(seed=seeds[s])`` draws them, so each seed follows
+    the run it would make alone up to float rounding (batched matmuls round differently from a lone learner's; the
+    test states the tolerance). ``rewards`` is one reward source for every seed or one per seed (each seed's own
+    reward model). With ``run_dirs`` (one per seed), each seed's checkpoints are written there in ``train``'s
+    format, so the population resumes from them (all at the same step) and a lone run can resume from its seed's.
+    Metrics are per seed; a non-finite one raises ``NonFiniteLossError`` naming the seed.
+    """
+    seeds = getattr(learner, "seeds", None)
+    if seeds is None:
+        raise ValueError("train_population needs a learner built with a sequence of seeds; use train for one seed")
+    if learner.device.type != "cpu":
+        raise ValueError("a population trains on CPU only: its seeds' generators are checkpointed as CPU states")
+    sources = list(rewards) if isinstance(rewards, Sequence) else [rewards] * len(seeds)
+    if len(sources) != len(seeds):
+        raise ValueError(f"{len(sources)} reward sources for {len(seeds)} seeds")
+    for s, source in zip(seeds, sources, strict=True):
+        if len(source.expected) != len(dataset):
+            raise ValueError(
+                f"seed {s}: rewards cover {len(source.expected)} transitions, the dataset has {len(dataset)}"
+            )
+    if run_dirs is not None and len(run_dirs) != len(seeds):
+        raise ValueError(f"{len(run_dirs)} run_dirs for {len(seeds)} seeds")
+    rngs = [np.random.default_rng(s) for s in seeds]
+    paths = [Path(d) / CHECKPOINT for d in run_dirs] if run_dirs is not None else None
+    step = _resume_population(learner, paths, rngs) if paths is not None else 0
+    metrics: dict[str, list[float]] = {}
+    progress = _progress(config, step)
+    while step < config.n_updates:
+        batches = []
+        for rng, source in zip(rngs, sources, strict=True):
+            indices = dataset.sample_indices(config.batch_size, rng)
+            batches.append(dataset.batch(indices, source(indices, rng)))
+        metrics = learner.update(TransitionBatch(*(torch.stack(field) for field in zip(*batches, strict=True))))
+        step += 1
+        bad = [
+            f"{name} of seed {seed}"
+            for name, values in metrics.items()
+            for seed, value in zip(seeds, values, strict=True)
+            if not math.isfinite(value)
+        ]
+        if bad:
+            raise NonFiniteLossError(
+                f"non-finite {', '.join(bad)} at update {step} ({metrics}); the last good checkpoints are kept"
+            )
+        if on_update is not None:
+            on_update(step, metrics)
+        if paths is not None and (step % config.checkpoint_every == 0 or step == config.n_updates):
+            for s, (path, rng) in enumerate(zip(paths, rngs, strict=True)):
+                lone_state, generator_state = learner.member_state(s)
+                _write_checkpoint(path, step, lone_state, generator_state, rng)
+        if progress is not None:
+            progress.update(1)
+    if progress is not None:
+        progress.close()
+    return metrics
+
+
+def _resume_population(learner, paths: list[Path], rngs: list[np.random.Generator]) -> int:
+    """Load every seed's checkpoint (none, or all at the same step); returns that step."""
+    for path in paths:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    found = [path.exists() for path in paths]
+    if not any(found):
+        return 0
+    if not all(found):
+        missing = [str(p) for p, f in zip(paths, found, strict=True) if not f]
+        raise ValueError(f"some seeds of the population have checkpoints and some not (missing: {', '.join(missing)})")
+    states = [torch.load(path, weights_only=True, map_location="cpu") for path in paths]
+    steps = {int(state["step"]) for state in states}
+    if len(steps) > 1:
+        listing = ", ".join(f"{p}: {int(st['step'])}" for p, st in zip(paths, states, strict=True))
+        raise ValueError(f"the population's checkpoints are at different steps ({listing})")
+    learner.load_member_states([state["learner"] for state in states], [state["torch_rng"] for state in states])
+    for state, rng in zip(states, rngs, strict=True):
+        _restore_rng(rng, state["numpy_rng"])
+    return steps.pop()
 
 
 def _progress(config: TrainConfig, start: int):
