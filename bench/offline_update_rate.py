@@ -10,11 +10,14 @@ The peer (``corl_style.py``) is the straightforward PyTorch layout of CORL's ``c
 ``nn.Module`` per critic, called once per critic and per action source. Ours run all members and all action sources
 through one batched pass; ``compiled`` is ours with ``compile=True`` (``torch.compile`` of the loss computations,
 forward and backward). The first compiled update includes compilation: its seconds and the break-even number of
-updates (compilation / time saved per update) are printed. Runs alternate (ours, compiled, peer, ...) so load
+updates (compilation / time saved per update) are printed. ``population xS`` (discrete learners; ``--population``,
+default 4) trains S seeds as one batched population (``train_population``); its rate counts seed-updates per second,
+so it compares per seed with the others. Runs alternate (ours, compiled, peer, ...) so load
 changes on a shared machine hit all alike; medians are printed, then ratios against the peer.
 
 Run: ``python bench/offline_update_rate.py --shape quick [--seconds 4] [--rounds 3]
-[--learners cql codac dcql dcodac] [--bf16]``. d3rlpy's CQL is measured too if importable (continuous CQL only).
+[--learners cql codac dcql dcodac] [--bf16] [--population 4]``. d3rlpy's CQL is measured too if importable
+(continuous CQL only).
 """
 
 from __future__ import annotations
@@ -31,6 +34,7 @@ from corl_style import CorlStyleCODAC, CorlStyleCQL, CorlStyleDiscreteCODAC, Cor
 from torch.utils.flop_counter import FlopCounterMode
 
 from drlhf_algos.offline import CODACConfig, CQLConfig, FixedRewards, OfflineDataset, make_learner
+from drlhf_algos.offline.data import TransitionBatch
 
 SHAPES = {
     "quick": dict(obs=4, act=2, n_actions=4, batch=128, hidden=(128, 128), k=10, n_tau=16),
@@ -121,7 +125,7 @@ def matmul_peak(dtype=torch.float32, size: int = 2048, repeats: int = 10) -> flo
     return 2 * size**3 / best
 
 
-def _contenders(name: str, s: Shapes, rng, bf16: bool) -> tuple[dict, list]:
+def _contenders(name: str, s: Shapes, rng, bf16: bool, population: int) -> tuple[dict, list]:
     discrete = name.startswith("d")
     data, rewards, batches = _batches(rng, s, discrete)
     shape = dict(hidden=s.hidden, n_sampled_actions=s.k)
@@ -137,12 +141,27 @@ def _contenders(name: str, s: Shapes, rng, bf16: bool) -> tuple[dict, list]:
     peer_shapes = dataclasses.replace(s, obs=DISCRETE_OBS) if discrete else s
     out["CORL-style"] = PEERS[name](peer_shapes)
     out["compiled"] = make_learner(dataclasses.replace(config, compile=True), data, rewards)
+    if discrete and population > 1:
+        out[f"population x{population}"] = make_learner(config, data, rewards, seed=tuple(range(population)))
     return out, batches
 
 
+def _population_stepper(learner, batches):
+    """Steps a population on stacked batches; its rate counts seed-updates (S per call), comparable per seed."""
+    n = learner.n_seeds
+    rows = [[batches[(i + k) % len(batches)] for k in range(n)] for i in range(len(batches))]
+    stacked = [TransitionBatch(*(torch.stack(f) for f in zip(*row, strict=True))) for row in rows]
+    step = _stepper(learner, stacked)
+    step.seed_updates = n
+    return step
+
+
 def _measure(name: str, s: Shapes, args, rng) -> dict:
-    contenders, batches = _contenders(name, s, rng, args.bf16)
-    steps = {label: _stepper(learner, batches) for label, learner in contenders.items()}
+    contenders, batches = _contenders(name, s, rng, args.bf16, args.population)
+    steps = {
+        label: (_population_stepper if label.startswith("population") else _stepper)(learner, batches)
+        for label, learner in contenders.items()
+    }
     if name == "cql" and (d3 := _d3rlpy_cql(rng, s)) is not None:
         steps["d3rlpy"] = d3
     start = time.perf_counter()
@@ -152,7 +171,7 @@ def _measure(name: str, s: Shapes, args, rng) -> dict:
     rates = {label: [] for label in steps}
     for _ in range(args.rounds):
         for label, step in steps.items():
-            rates[label].append(_rate(step, args.seconds))
+            rates[label].append(_rate(step, args.seconds) * getattr(step, "seed_updates", 1))
     median = {label: statistics.median(r) for label, r in rates.items()}
     return {"median": median, "rates": rates, "flops": flops, "compile_s": compile_s}
 
@@ -164,6 +183,9 @@ def main():
     parser.add_argument("--rounds", type=int, default=3, help="alternating rounds of all contenders")
     parser.add_argument("--learners", nargs="+", choices=sorted(PEERS), default=["cql", "codac", "dcql", "dcodac"])
     parser.add_argument("--bf16", action="store_true", help="also time the opt-in bf16 matmuls")
+    parser.add_argument(
+        "--population", type=int, default=4, help="seeds per population for the discrete learners (1: none)"
+    )
     args = parser.parse_args()
     s = Shapes(**SHAPES[args.shape])
     torch.set_num_threads(1)
