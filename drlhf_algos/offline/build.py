@@ -70,6 +70,8 @@ def make_learner(
 
 def learned_policy(learner, reward_fn=None):
     """The acting policy of a learner (greedy / actor mean / static CVaR with its threshold)."""
+    if getattr(learner, "seeds", None) is not None:
+        raise ValueError("a population has one policy per seed: use learned_policy(learner.member(s))")
     config = learner.config
     objective = getattr(config, "objective", "q")
     if objective == "static_cvar":

@@ -327,7 +327,7 @@ class DiscreteCODAC(_DiscreteLearner):
 
 def _per_seed_ranges(threshold_range, n_seeds: int) -> list[tuple[float, float]]:
     ranges = list(threshold_range)
-    if len(ranges) == 2 and all(isinstance(x, (int, float)) for x in ranges):
+    if len(ranges) == 2 and all(isinstance(x, numbers.Real) for x in ranges):
         return [tuple(map(float, ranges))] * n_seeds  # one range for every seed
     if len(ranges) != n_seeds:
         raise ValueError(f"threshold_range gives {len(ranges)} ranges for {n_seeds} seeds")

@@ -12,6 +12,7 @@ from drlhf_algos.offline import (
     GaussianRewards,
     OfflineDataset,
     TrainConfig,
+    learned_policy,
     make_learner,
     train,
     train_population,
@@ -135,6 +136,8 @@ def test_population_refuses_mismatched_checkpoints_and_inputs(tmp_path):
     continuous = OfflineDataset(np.zeros((10, 2)), np.zeros((10, 2)), np.zeros((10, 2)), np.zeros(10, bool))
     with pytest.raises(ValueError, match="discrete actions only"):
         make_learner(config, continuous, GaussianRewards(np.zeros(10), np.ones(10)), seed=[0, 1])
+    with pytest.raises(ValueError, match=r"learner.member\(s\)"):
+        learned_policy(learner)
     with pytest.raises(ValueError, match="compile=True"):
         make_learner(CQLConfig(**SMALL, compile=True), data, sources, seed=SEEDS)
 
