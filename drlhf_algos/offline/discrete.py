@@ -133,6 +133,8 @@ class _DiscreteLearner:
 
     def member_state(self, s: int) -> tuple[dict, torch.Tensor]:
         """Seed s of a population as a lone learner's ``state_dict`` and its torch generator state."""
+        if self.seeds is None:
+            raise ValueError("member_state and member need a population (a learner built with a sequence of seeds)")
         members = slice(s * self.config.n_critics, (s + 1) * self.config.n_critics)
         state = self.state_dict()
         lone = {name: _take(state[name], members) for name in ("critic", "target_critic", "critic_optimizer")}
@@ -152,8 +154,9 @@ class _DiscreteLearner:
 
     def member(self, s: int):
         """Seed s of a population as a lone learner (for its policy, evaluation or further lone training)."""
+        state = self.member_state(s)[0]
         lone = self._lone(self.seeds[s], s)
-        lone.load_state_dict(self.member_state(s)[0])
+        lone.load_state_dict(state)
         return lone
 
     def _lone(self, seed: int, s: int):

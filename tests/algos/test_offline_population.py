@@ -138,6 +138,8 @@ def test_population_refuses_mismatched_checkpoints_and_inputs(tmp_path):
         make_learner(config, continuous, GaussianRewards(np.zeros(10), np.ones(10)), seed=[0, 1])
     with pytest.raises(ValueError, match=r"learner.member\(s\)"):
         learned_policy(learner)
+    with pytest.raises(ValueError, match="need a population"):
+        make_learner(config, data, sources[0], seed=3).member(0)
     with pytest.raises(ValueError, match="compile=True"):
         make_learner(CQLConfig(**SMALL, compile=True), data, sources, seed=SEEDS)
 
