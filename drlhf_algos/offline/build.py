@@ -13,7 +13,7 @@ from .cql import CQL
 from .data import OfflineDataset
 from .discrete import DiscreteCODAC, DiscreteCQL
 from .policies import ActorPolicy, DiscreteGreedyPolicy, StaticCVaRPolicy
-from .reward_source import RewardSource
+from .reward_source import RewardSource, per_seed_sources
 from .static_cvar import threshold_range_from_data
 
 
@@ -44,9 +44,7 @@ def make_learner(
     threshold_range = None
     if is_codac and config.objective == "static_cvar" and config.threshold_range is None:
         if population:
-            sources = list(rewards) if isinstance(rewards, Sequence) else [rewards] * len(seed)
-            if len(sources) != len(seed):
-                raise ValueError(f"{len(sources)} reward sources for {len(seed)} seeds")
+            sources = per_seed_sources(rewards, len(seed))
             threshold_range = [
                 threshold_range_from_data(dataset, r, config.gamma, seed=s) for s, r in zip(seed, sources, strict=True)
             ]

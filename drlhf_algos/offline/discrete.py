@@ -83,8 +83,7 @@ class _DiscreteLearner:
 
     def _loss(self, batch: TransitionBatch, weight):
         td_loss, penalty = self.critic_losses(batch)  # (S,), (S, E)
-        penalty_term = (weight * penalty.sum(-1)).sum() if self.seeds is not None else weight * penalty.sum()
-        return td_loss.sum() + penalty_term, td_loss, penalty
+        return td_loss.sum() + (weight * penalty.sum(-1)).sum(), td_loss, penalty
 
     def critic_losses(self, batch: TransitionBatch) -> tuple[torch.Tensor, torch.Tensor]:
         """TD loss per seed (S,) summed over members, conservative gap per seed and member (S, E); S = 1 alone."""

@@ -11,6 +11,7 @@ A reward source maps flat transition indices (B,) to rewards (B,). The learned-r
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Protocol, runtime_checkable
 
 import numpy as np
@@ -24,6 +25,14 @@ class RewardSource(Protocol):
     def expected(self) -> np.ndarray: ...
 
     def __call__(self, indices: np.ndarray, rng: np.random.Generator) -> np.ndarray: ...
+
+
+def per_seed_sources(rewards, n_seeds: int) -> list:
+    """A population's reward sources: one source shared by every seed, or a sequence of one per seed."""
+    sources = list(rewards) if isinstance(rewards, Sequence) else [rewards] * n_seeds
+    if len(sources) != n_seeds:
+        raise ValueError(f"{len(sources)} reward sources for {n_seeds} seeds")
+    return sources
 
 
 def _per_transition(name: str, values) -> np.ndarray:

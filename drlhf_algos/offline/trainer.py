@@ -21,7 +21,7 @@ from drlhf_algos._atomic import atomic_path
 
 from .config import TrainConfig
 from .data import OfflineDataset, TransitionBatch
-from .reward_source import RewardSource
+from .reward_source import RewardSource, per_seed_sources
 
 CHECKPOINT = "checkpoint.pt"
 
@@ -148,9 +148,7 @@ def train_population(
         raise ValueError("train_population needs a learner built with a sequence of seeds; use train for one seed")
     if learner.device.type != "cpu":
         raise ValueError("a population trains on CPU only: its seeds' generators are checkpointed as CPU states")
-    sources = list(rewards) if isinstance(rewards, Sequence) else [rewards] * len(seeds)
-    if len(sources) != len(seeds):
-        raise ValueError(f"{len(sources)} reward sources for {len(seeds)} seeds")
+    sources = per_seed_sources(rewards, len(seeds))
     for s, source in zip(seeds, sources, strict=True):
         if len(source.expected) != len(dataset):
             raise ValueError(
