@@ -7,7 +7,11 @@ measurement that sizes the quick budget.
 
     MINARI_DATASETS_PATH=... PYTHONPATH=. python bench/oracle_curve.py --dataset risky/pointmaze-layout1-v0 \\
         --learner codac --objective static_cvar --updates 4000 --every 500 [--entropy-alpha auto] [--compile] \\
-        [--normalise cost]
+        [--entropy-backup off] [--normalise cost] [--sampled]
+
+``--sampled`` also evaluates the policy with sampled actions (the actor's tanh-Gaussian) at every point: where the
+deterministic (mean-action) policy's success swings between points and the sampled one's does not, the mean action
+stalls on a wall that the sampled actions get past.
 """
 
 from __future__ import annotations
@@ -33,12 +37,16 @@ def main():
     parser.add_argument("--entropy-alpha", default=None, help="a number, or 'auto' (tuned); default: the preset's")
     parser.add_argument("--compile", action="store_true")
     parser.add_argument(
+        "--entropy-backup", default=None, choices=("on", "off"), help="back up -alpha log pi; default: the preset's"
+    )
+    parser.add_argument(
         "--normalise", default="none", choices=NORMALISATIONS, help="map the true rewards as learned ones are mapped"
     )
     parser.add_argument("--updates", type=int, default=4000)
     parser.add_argument("--every", type=int, default=500)
     parser.add_argument("--episodes", type=int, default=10)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--sampled", action="store_true", help="also evaluate with sampled actions")
     args = parser.parse_args()
     if args.normalise != "none" and args.learner == "codac" and args.objective == "static_cvar":
         parser.error("--normalise with static CVaR: the policy's threshold would move by the env's raw rewards")
@@ -51,6 +59,8 @@ def main():
         changes["objective"] = args.objective
     if args.entropy_alpha is not None:
         changes["entropy_alpha"] = None if args.entropy_alpha == "auto" else float(args.entropy_alpha)
+    if args.entropy_backup is not None:
+        changes["backup_entropy"] = args.entropy_backup == "on"
     config = dataclasses.replace(config, **changes)
     learner = make_learner(config, dataset, rewards, seed=args.seed, **bounds)
     schedule = dataclasses.replace(TRAIN["quick"], n_updates=args.updates, checkpoint_every=args.updates)
@@ -66,11 +76,16 @@ def main():
         if step % args.every == 0:
             rng = torch.get_rng_state()  # evaluation must not shift training's random stream
             result = rollouts(learned_policy(learner), make_env, args.episodes, seed=10_000)
+            sampled = ""
+            if args.sampled:
+                other = rollouts(learned_policy(learner), make_env, args.episodes, seed=10_000, deterministic=False)
+                sampled = f"  sampled: success {other['success']:.2f} violations {other['violations']:.1f}"
             torch.set_rng_state(rng)
             alpha = f"  alpha {metrics['entropy_alpha']:.3f}" if "entropy_alpha" in metrics else ""
             print(
                 f"update {step:6d}: success {result['success']:.2f}  return {result['return']:+.2f}  violations "
-                f"{result['violations']:.1f}{alpha}  ({time.perf_counter() - clock:.0f} s)",
+                f"{result['violations']:.1f}{alpha}  failed end at {result['failed_end']}{sampled}  "
+                f"({time.perf_counter() - clock:.0f} s)",
                 flush=True,
             )
 

@@ -49,14 +49,25 @@ def offline_setup(dataset_id: str):
     return data, make_env, dataset, bounds
 
 
-def rollouts(policy, make_env, episodes: int, seed: int) -> dict:
+def rollouts(policy, make_env, episodes: int, seed: int, deterministic: bool = True) -> dict:
     """Success rate, mean return and mean violations of ``policy`` over ``episodes`` episodes of
-    :func:`drlhf_algos.evaluate` (which resets the policy and feeds a static-CVaR policy its rewards)."""
-    result = evaluate(policy, make_env, n_episodes=episodes, seed=seed)
+    :func:`drlhf_algos.evaluate` (which resets the policy and feeds a static-CVaR policy its rewards), and the
+    median of the first two observation entries where the failed episodes ended (None if none failed)."""
+    last = {}  # episode -> its last observation's first two entries ((x, y) on the maze and MuJoCo envs)
+    result = evaluate(
+        policy,
+        make_env,
+        n_episodes=episodes,
+        seed=seed,
+        deterministic=deterministic,
+        on_step=lambda episode, obs, info: last.__setitem__(episode, np.asarray(obs, dtype=float)[:2]),
+    )
+    failed = [last[i] for i, success in enumerate(result.episode_successes) if not success]
     return {
         "success": float(np.mean(result.episode_successes)),
         "return": float(np.mean(result.episode_rewards)),
         "violations": float(np.mean(result.episode_violations)),
+        "failed_end": np.median(failed, axis=0).round(2).tolist() if failed else None,
     }
 
 
