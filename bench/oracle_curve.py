@@ -7,7 +7,7 @@ measurement that sizes the quick budget.
 
     MINARI_DATASETS_PATH=... PYTHONPATH=. python bench/oracle_curve.py --dataset risky/pointmaze-layout1-v0 \\
         --learner codac --objective static_cvar --updates 4000 --every 500 [--entropy-alpha auto] [--compile] \\
-        [--entropy-backup off] [--normalise cost] [--sampled]
+        [--entropy-backup off] [--normalise cost] [--sampled] [--losses]
 
 ``--sampled`` also evaluates the policy with sampled actions (the actor's tanh-Gaussian) at every point: where the
 deterministic (mean-action) policy's success swings between points and the sampled one's does not, the mean action
@@ -28,6 +28,9 @@ from drlhf_algos.methods.presets import CODAC, CQL, TRAIN
 from drlhf_algos.offline import FixedRewards, learned_policy, make_learner, normalise_rewards, train
 from drlhf_algos.offline.normalise import NORMALISATIONS
 
+# The actor's loss is ``alpha log pi - score``: a score (min-Q, or the quantiles' mean) running away shows there.
+_LOSSES = ("critic_td_loss", "conservative_penalty", "actor_loss")
+
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -47,6 +50,7 @@ def main():
     parser.add_argument("--episodes", type=int, default=10)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--sampled", action="store_true", help="also evaluate with sampled actions")
+    parser.add_argument("--losses", action="store_true", help="also print the last update's loss terms")
     args = parser.parse_args()
     if args.normalise != "none" and args.learner == "codac" and args.objective == "static_cvar":
         parser.error("--normalise with static CVaR: the policy's threshold would move by the env's raw rewards")
@@ -82,6 +86,8 @@ def main():
                 sampled = f"  sampled: success {other['success']:.2f} violations {other['violations']:.1f}"
             torch.set_rng_state(rng)
             alpha = f"  alpha {metrics['entropy_alpha']:.3f}" if "entropy_alpha" in metrics else ""
+            if args.losses:
+                alpha += "".join(f"  {name} {metrics[name]:.4g}" for name in _LOSSES if name in metrics)
             print(
                 f"update {step:6d}: success {result['success']:.2f}  return {result['return']:+.2f}  violations "
                 f"{result['violations']:.1f}{alpha}  failed end at {result['failed_end']}{sampled}  "
