@@ -7,7 +7,7 @@ measurement that sizes the quick budget.
 
     MINARI_DATASETS_PATH=... PYTHONPATH=. python bench/oracle_curve.py --dataset risky/pointmaze-layout1-v0 \\
         --learner codac --objective static_cvar --updates 4000 --every 500 [--entropy-alpha auto] [--compile] \\
-        [--entropy-backup off] [--normalise cost] [--sampled] [--losses]
+        [--entropy-backup off] [--normalise cost] [--sampled] [--losses] [--set kappa=10] [--min-after-mean]
 
 ``--sampled`` also evaluates the policy with sampled actions (the actor's tanh-Gaussian) at every point: where the
 deterministic (mean-action) policy's success swings between points and the sampled one's does not, the mean action
@@ -17,6 +17,7 @@ stalls on a wall that the sampled actions get past.
 from __future__ import annotations
 
 import argparse
+import ast
 import dataclasses
 import time
 
@@ -25,11 +26,18 @@ from reward_normalisation import offline_setup, rollouts
 
 import risky_envs  # noqa: F401  (registers the envs)
 from drlhf_algos.methods.presets import CODAC, CQL, TRAIN
-from drlhf_algos.offline import FixedRewards, learned_policy, make_learner, normalise_rewards, train
+from drlhf_algos.offline import FixedRewards, codac, learned_policy, make_learner, normalise_rewards, train
 from drlhf_algos.offline.normalise import NORMALISATIONS
 
 # The actor's loss is ``alpha log pi - score``: a score (min-Q, or the quantiles' mean) running away shows there.
 _LOSSES = ("critic_td_loss", "conservative_penalty", "actor_loss")
+
+
+def _min_after_mean(self, ctx_now, actions, threshold):
+    """CODAC's actor score in the order of CODAC's reference code: each critic's mean over the fractions, then the
+    min over critics (the library takes the min over critics at each fraction, then the mean)."""
+    taus = torch.rand(actions.shape[0], self.config.n_quantiles, device=self.device)
+    return self.critic(self.critic_inputs(ctx_now, actions), taus).mean(-1).amin(0)
 
 
 def main():
@@ -51,9 +59,21 @@ def main():
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--sampled", action="store_true", help="also evaluate with sampled actions")
     parser.add_argument("--losses", action="store_true", help="also print the last update's loss terms")
+    parser.add_argument(
+        "--set", nargs="+", default=[], metavar="FIELD=VALUE", help="other learner config fields, e.g. kappa=10"
+    )
+    parser.add_argument(
+        "--min-after-mean",
+        action="store_true",
+        help="CODAC expectation only: the actor's score as CODAC's reference code takes it (see _min_after_mean)",
+    )
     args = parser.parse_args()
     if args.normalise != "none" and args.learner == "codac" and args.objective == "static_cvar":
         parser.error("--normalise with static CVaR: the policy's threshold would move by the env's raw rewards")
+    if args.min_after_mean and (args.learner, args.objective) != ("codac", "expectation"):
+        parser.error("--min-after-mean is for --learner codac --objective expectation")
+    if args.min_after_mean:
+        codac.CODAC.actor_score = _min_after_mean  # this process only: an experiment, not a library switch
     torch.set_num_threads(1)
     data, make_env, dataset, bounds = offline_setup(args.dataset)
     rewards, normaliser = normalise_rewards(FixedRewards(data.privileged.rewards), args.normalise)
@@ -65,6 +85,12 @@ def main():
         changes["entropy_alpha"] = None if args.entropy_alpha == "auto" else float(args.entropy_alpha)
     if args.entropy_backup is not None:
         changes["backup_entropy"] = args.entropy_backup == "on"
+    fields = {field.name for field in dataclasses.fields(config)}
+    for item in args.set:
+        name, _, value = item.partition("=")
+        if name not in fields or not value:
+            parser.error(f"--set {item!r}: expected FIELD=VALUE with FIELD one of {sorted(fields)}")
+        changes[name] = ast.literal_eval(value)
     config = dataclasses.replace(config, **changes)
     learner = make_learner(config, dataset, rewards, seed=args.seed, **bounds)
     schedule = dataclasses.replace(TRAIN["quick"], n_updates=args.updates, checkpoint_every=args.updates)
