@@ -7,6 +7,11 @@ dataset action and the 3K sampled actions of that state. Objectives of the actor
 - ``expectation``: the mean of ``min_E Z`` over uniform fractions (risk-neutral; D-RLHF-Neutral).
 - ``cvar``: the mean over fractions ``alpha * u`` (unbiased CVaR_alpha; CODAC's risk-averse actor).
 - ``static_cvar``: Lim & Malik's ``W(x, q, a)`` on the threshold-augmented state (D-RLHF, see ``static_cvar``).
+
+Twin critics enter every objective as ``min_E Z`` taken at each fraction, so each objective sees one quantile
+vector (static CVaR's ``W`` needs one). CODAC's reference code instead takes each critic's (distorted) mean over
+the fractions and then the min over critics; on the Swimmer Oracle the two orders give the same success within
+noise (``results/README.md``, Swimmer section).
 """
 
 from __future__ import annotations
