@@ -7,7 +7,8 @@ measurement that sizes the quick budget.
 
     MINARI_DATASETS_PATH=... PYTHONPATH=. python bench/oracle_curve.py --dataset risky/pointmaze-layout1-v0 \\
         --learner codac --objective static_cvar --updates 4000 --every 500 [--entropy-alpha auto] [--compile] \\
-        [--entropy-backup off] [--normalise cost] [--sampled] [--losses] [--set kappa=10] [--min-after-mean]
+        [--entropy-backup off] [--normalise cost] [--sampled] [--losses] [--set kappa=10] [--min-after-mean] \\
+        [--target-actor]
 
 ``--sampled`` also evaluates the policy with sampled actions (the actor's tanh-Gaussian) at every point: where the
 deterministic (mean-action) policy's success swings between points and the sampled one's does not, the mean action
@@ -18,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import ast
+import copy
 import dataclasses
 import time
 
@@ -26,7 +28,16 @@ from reward_normalisation import offline_setup, rollouts
 
 import risky_envs  # noqa: F401  (registers the envs)
 from drlhf_algos.methods.presets import CODAC, CQL, TRAIN
-from drlhf_algos.offline import FixedRewards, codac, learned_policy, make_learner, normalise_rewards, train
+from drlhf_algos.offline import (
+    FixedRewards,
+    actor_critic,
+    codac,
+    learned_policy,
+    make_learner,
+    normalise_rewards,
+    train,
+)
+from drlhf_algos.offline.networks import soft_update_
 from drlhf_algos.offline.normalise import NORMALISATIONS
 
 # The actor's loss is ``alpha log pi - score``: a score (min-Q, or the quantiles' mean) running away shows there.
@@ -38,6 +49,33 @@ def _min_after_mean(self, ctx_now, actions, threshold):
     min over critics (the library takes the min over critics at each fraction, then the mean)."""
     taus = torch.rand(actions.shape[0], self.config.n_quantiles, device=self.device)
     return self.critic(self.critic_inputs(ctx_now, actions), taus).mean(-1).amin(0)
+
+
+class _TargetActor:
+    """The TD target's next action a' ~ pi_target(s'), with pi_target a Polyak average (rate ``tau``) of the actor,
+    as in CODAC's reference code; the penalty's sampled actions stay the current actor's, as there. The copy is not
+    checkpointed: for a learning curve in one process only."""
+
+    samples, update = actor_critic.ContinuousActorCritic._policy_samples, actor_critic.ContinuousActorCritic._update
+
+    @classmethod
+    def install(cls):
+        actor_critic.ContinuousActorCritic._policy_samples = cls._policy_samples
+        actor_critic.ContinuousActorCritic._update = cls._update
+
+    @staticmethod
+    def _policy_samples(learner, ctx):
+        samples = _TargetActor.samples(learner, ctx)
+        if not hasattr(learner, "target_actor"):
+            learner.target_actor = copy.deepcopy(learner.actor).requires_grad_(False)
+        action, log_prob = learner.target_actor(ctx.next)
+        return samples._replace(next_action=action, next_log_prob=log_prob)
+
+    @staticmethod
+    def _update(learner, batch):
+        metrics = _TargetActor.update(learner, batch)
+        soft_update_(learner.target_actor, learner.actor, learner.config.tau)
+        return metrics
 
 
 def main():
@@ -67,6 +105,11 @@ def main():
         action="store_true",
         help="CODAC expectation only: the actor's score as CODAC's reference code takes it (see _min_after_mean)",
     )
+    parser.add_argument(
+        "--target-actor",
+        action="store_true",
+        help="the TD target's s' action from a Polyak-averaged actor, as CODAC's reference code (see _TargetActor)",
+    )
     args = parser.parse_args()
     if args.normalise != "none" and args.learner == "codac" and args.objective == "static_cvar":
         parser.error("--normalise with static CVaR: the policy's threshold would move by the env's raw rewards")
@@ -74,6 +117,8 @@ def main():
         parser.error("--min-after-mean is for --learner codac --objective expectation")
     if args.min_after_mean:
         codac.CODAC.actor_score = _min_after_mean  # this process only: an experiment, not a library switch
+    if args.target_actor:
+        _TargetActor.install()  # this process only, likewise
     torch.set_num_threads(1)
     data, make_env, dataset, bounds = offline_setup(args.dataset)
     rewards, normaliser = normalise_rewards(FixedRewards(data.privileged.rewards), args.normalise)
