@@ -113,9 +113,9 @@ def main():
     args = parser.parse_args()
     if args.normalise != "none" and args.learner == "codac" and args.objective == "static_cvar":
         parser.error("--normalise with static CVaR: the policy's threshold would move by the env's raw rewards")
-    if args.min_after_mean and (args.learner, args.objective) != ("codac", "expectation"):
-        parser.error("--min-after-mean is for --learner codac --objective expectation")
     if args.min_after_mean:
+        if (args.learner, args.objective) != ("codac", "expectation"):
+            parser.error("--min-after-mean is for --learner codac --objective expectation")
         codac.CODAC.actor_score = _min_after_mean  # this process only: an experiment, not a library switch
     if args.target_actor:
         _TargetActor.install()  # this process only, likewise
@@ -150,10 +150,11 @@ def main():
         last.update(metrics)
         if step % args.every == 0:
             rng = torch.get_rng_state()  # evaluation must not shift training's random stream
-            result = rollouts(learned_policy(learner), make_env, args.episodes, seed=10_000)
+            policy = learned_policy(learner)
+            result = rollouts(policy, make_env, args.episodes, seed=10_000)
             sampled = ""
             if args.sampled:
-                other = rollouts(learned_policy(learner), make_env, args.episodes, seed=10_000, deterministic=False)
+                other = rollouts(policy, make_env, args.episodes, seed=10_000, deterministic=False)
                 sampled = f"  sampled: success {other['success']:.2f} violations {other['violations']:.1f}"
             torch.set_rng_state(rng)
             alpha = f"  alpha {metrics['entropy_alpha']:.3f}" if "entropy_alpha" in metrics else ""
