@@ -11,12 +11,14 @@ __version__ = "0.1.0"
 
 # id, entry point, max_episode_steps, registered kwargs. Other kwargs defaults live in the env constructors; the
 # v1 grid and maze envs differ from v0 only in their map set (risky_envs.maps.MAP_SETS; the constructors default to
-# "v0", so the v0 specs, and the env specs recorded in v0 datasets, are unchanged).
+# "v0", so the v0 specs, and the env specs recorded in v0 datasets, are unchanged); the v2 maze differs from v1 only
+# in holding each action for 10 physics steps (frame_skip; the constructor defaults to 1).
 _ENVS = (
     ("RiskyGridworld-v0", "risky_envs.envs.gridworld:RiskyGridworldEnv", 50, {}),
     ("RiskyGridworld-v1", "risky_envs.envs.gridworld:RiskyGridworldEnv", 50, {"maps": "v1"}),
     ("RiskyPointMaze-v0", "risky_envs.envs.point_maze:RiskyPointMazeEnv", 600, {}),
     ("RiskyPointMaze-v1", "risky_envs.envs.point_maze:RiskyPointMazeEnv", 600, {"maps": "v1"}),
+    ("RiskyPointMaze-v2", "risky_envs.envs.point_maze:RiskyPointMazeEnv", 60, {"maps": "v1", "frame_skip": 10}),
     ("RiskySwimmer-v0", "risky_envs.envs.swimmer:RiskySwimmerEnv", 1000, {}),
     ("RiskyAnt-v0", "risky_envs.envs.ant:RiskyAntEnv", 400, {}),
 )

@@ -27,18 +27,23 @@ class SuiteEntry:
     """Env kwargs its dataset records (those that pick the task, e.g. the layout)."""
 
 
-# Dataset ids of the maps' versions: v0 in the flat form it was published under, v1 in Minari's namespace/env form.
-_MAP_DATASETS = {"v0": "risky/{name}-layout{layout}-v0", "v1": "risky/{name}/layout{layout}-v1"}
+# Dataset ids of the layout envs' versions: v0 in the flat form it was published under, v1 and v2 in Minari's
+# namespace/env form. The maze's v2 (a decision every 10 physics steps) has no Gridworld counterpart.
+_LAYOUT_DATASETS = {
+    "RiskyGridworld-v0": "risky/gridworld-layout{layout}-v0",
+    "RiskyPointMaze-v0": "risky/pointmaze-layout{layout}-v0",
+    "RiskyGridworld-v1": "risky/gridworld/layout{layout}-v1",
+    "RiskyPointMaze-v1": "risky/pointmaze/layout{layout}-v1",
+    "RiskyPointMaze-v2": "risky/pointmaze/layout{layout}-v2",
+}
 
 
 def _grid_and_maze() -> dict[str, SuiteEntry]:
     entries = {}
-    for version, dataset in _MAP_DATASETS.items():
-        for env, name in ((f"RiskyGridworld-{version}", "gridworld"), (f"RiskyPointMaze-{version}", "pointmaze")):
-            for layout in (1, 2, 3):
-                entry = SuiteEntry(env, dataset.format(name=name, layout=layout), (("layout", layout),))
-                entries[f"{env}:layout{layout}"] = entry
-            entries[env] = entries[f"{env}:layout1"]
+    for env, dataset in _LAYOUT_DATASETS.items():
+        for layout in (1, 2, 3):
+            entries[f"{env}:layout{layout}"] = SuiteEntry(env, dataset.format(layout=layout), (("layout", layout),))
+        entries[env] = entries[f"{env}:layout1"]
     return entries
 
 

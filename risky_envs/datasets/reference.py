@@ -25,12 +25,13 @@ COST_THRESHOLDS: dict[str, float] = {
     "RiskyGridworld-v1": 3.0,
     "RiskyPointMaze-v0": 40.0,
     "RiskyPointMaze-v1": 66.0,
+    "RiskyPointMaze-v2": 7.0,
     "RiskySwimmer-v0": 50.0,
     "RiskyAnt-v0": 10.0,
 }
 """Violations per episode allowed, per env: about half the risky behaviour policy's mean violations on the first
 layout, rounded, so the risk-averse behaviour policy is within the budget and the risky one is not (v1 maps: 6.0
-and 132 risky violations on layout 1 of the v1 datasets)."""
+and 132 risky violations on layout 1 of the v1 datasets; 13.7 on RiskyPointMaze-v2's, which counts decisions)."""
 
 
 class UniformRandomPolicy:

@@ -34,6 +34,10 @@ dynamics (upstream clips the velocity to 5 before each physics step) and is seld
 90 wall-slamming episodes at the largest noise), but it gives the observation space finite bounds."""
 MAX_START_NOISE = 0.4
 """Largest ``start_noise_range``: the ball (radius 0.1) then starts inside its 1 x 1 start cell."""
+PHYSICS_DT = 0.01
+"""Seconds per MuJoCo step (upstream's point model)."""
+MAX_FRAME_SKIP = 50
+"""Largest ``frame_skip``: half a second per decision."""
 
 TILE_RGBA = "0.86 0.12 0.12 1"
 """Colour of the risky tiles; the goal marker is recoloured blue so that red only ever means risk."""
@@ -99,12 +103,23 @@ class RiskyPointMazeEnv(PointMazeEnv, _MazeWithRiskyTiles):
 
     ## Description
     The Risky PointMaze of Section 6.2 and Appendix C.2 of *Uncertainty-Aware Preference Alignment*: the
-    Gridworld layouts (:mod:`risky_envs.maps`; ``RiskyPointMaze-v1`` the ``"v1"`` maps of ``RiskyGridworld-v1``,
-    ``RiskyPointMaze-v0`` the ``"v0"`` maps of ``RiskyGridworld-v0``) as continuous mazes, built and
-    simulated by gymnasium-robotics' ``PointMazeEnv`` (its maze builder, MJCF and physics are reused unchanged).
+    Gridworld layouts (:mod:`risky_envs.maps`; ``RiskyPointMaze-v2`` and ``-v1`` the ``"v1"`` maps of
+    ``RiskyGridworld-v1``, ``RiskyPointMaze-v0`` the ``"v0"`` maps of ``RiskyGridworld-v0``) as continuous mazes,
+    built and simulated by gymnasium-robotics' ``PointMazeEnv`` (its maze builder, MJCF and physics are reused
+    unchanged).
     Each map cell is a 1 x 1 m square; cell ``(row, col)`` has its centre at
     ``x = col + 0.5 - n_cols / 2``, ``y = n_rows / 2 - row - 0.5`` (row 0 at the top, as in the map text).
-    The ball has radius 0.1 m; one step is one MuJoCo step of 0.01 s (upstream's docstring says 10 Hz; it is 100).
+    The ball has radius 0.1 m. One MuJoCo step lasts 0.01 s; one env step holds the action for ``frame_skip`` of
+    them: 10 in ``RiskyPointMaze-v2`` (10 decisions per second, the rate upstream's docstring states), 1 in v1 and
+    v0 (100 per second, upstream's actual rate).
+
+    **Why v2 decides every 0.1 s.** At 100 decisions per second the goal is 200-360 decisions from the start, and
+    its sparse reward must be backed up that many times before the critic of an offline learner sees it near the
+    start: at the quick preset's 2 000 updates (a target network that moves 0.5% per update) it has not, the critic's
+    values of the dataset's actions do not fall with the distance to the goal, and the actor follows little more than
+    the behaviour data (``bench/value_propagation.py``, ``results/README.md``). With 22-50 decisions per episode,
+    as many as the Gridworld's, CQL on the true rewards reaches the goal on every layout. The physics, the noise
+    (drawn at every MuJoCo step, as in v1) and the maps are v1's.
 
     ## Action Space
     ``Box(-1, 1, (2,), float32)``: the force on the ball along x and y (gear 100 N; the ball weighs 4.2 kg).
@@ -135,14 +150,17 @@ class RiskyPointMazeEnv(PointMazeEnv, _MazeWithRiskyTiles):
 
     ## Episode End
     - Termination: the ball is within 0.45 of the goal centre (``continuing_task=False`` upstream).
-    - Truncation: 600 steps (the ``TimeLimit`` of ``gym.make("RiskyPointMaze-v1")`` and v0, the paper's maximum).
+    - Termination is checked after every MuJoCo step: a held action ends its env step early at the goal.
+    - Truncation: 6 s, the paper's 600 MuJoCo steps (the ``TimeLimit`` of ``gym.make``: 60 steps in v2, 600 in v1
+      and v0).
 
     ## Arguments
     ```python
-    gym.make("RiskyPointMaze-v1", layout=1, noise_std=0.05, reward_type="sparse", start_noise_range=0.25)
+    gym.make("RiskyPointMaze-v2", layout=1, noise_std=0.05, reward_type="sparse", start_noise_range=0.25)
     ```
     - ``layout`` (int, 1-3): which map.
     - ``maps`` (``"v0"`` | ``"v1"``): the map set, set by the env id; the class's own default is ``"v0"``.
+    - ``frame_skip`` (int, 1-50): MuJoCo steps per env step, set by the env id (v2: 10); the class's default is 1.
     - ``noise_std`` (float in [0, 0.1], paper: 0.05): std of the transition noise in the risky regions.
     - ``reward_type`` (``"sparse"`` | ``"dense"``): see Rewards.
     - ``start_noise_range`` (float in [0, 0.4]): half-width of the uniform start noise, m.
@@ -163,9 +181,11 @@ class RiskyPointMazeEnv(PointMazeEnv, _MazeWithRiskyTiles):
 
     Every ``reset`` and ``step`` info holds ``cost`` (1.0 when the returned observation is inside, else 0.0),
     ``in_risky_region`` (the same as a bool), the reward term (0.0 at reset) and upstream's ``success``
-    (``d <= 0.45``), always these four keys. Episode violations = the sum of ``cost`` over the steps.
+    (``d <= 0.45``), always these four keys. Episode violations = the sum of ``cost`` over the steps. A v2 step's
+    cost is that of the state it returns, so v2's violations count decisions (about a tenth of v1's counts).
 
     ## Version History
+    - v2: one decision every 10 MuJoCo steps (``frame_skip=10``, 60 steps per episode); v1's maps and physics.
     - v1: the ``"v1"`` maps of :mod:`risky_envs.maps` (an open risky area on the short path); physics unchanged.
     - v0: Initial version (gymnasium-robotics 1.4 ``PointMazeEnv``, i.e. PointMaze v3 physics).
     """
@@ -184,6 +204,7 @@ class RiskyPointMazeEnv(PointMazeEnv, _MazeWithRiskyTiles):
         start_noise_range: float = 0.25,
         render_mode: str | None = None,
         maps: str = "v0",
+        frame_skip: int = 1,
     ):
         self.maps = check_choice("maps", maps, tuple(MAP_SETS))
         layouts = MAP_SETS[self.maps]
@@ -192,6 +213,9 @@ class RiskyPointMazeEnv(PointMazeEnv, _MazeWithRiskyTiles):
         check_choice("reward_type", reward_type, REWARD_TYPES)
         self.start_noise_range = check_range("start_noise_range", start_noise_range, 0.0, MAX_START_NOISE)
         check_choice("render_mode", render_mode, (None, *RENDER_MODES))
+        self.frame_skip = check_int("frame_skip", frame_skip, 1, MAX_FRAME_SKIP)
+        # One env step lasts frame_skip physics steps; renders come once per env step.
+        self.metadata = {**self.metadata, "render_fps": 1.0 / (PHYSICS_DT * self.frame_skip)}
         self.layout = layouts[self.layout_id]  # read by _MazeWithRiskyTiles during super().__init__
         super().__init__(
             maze_map=to_maze_map(self.layout),
@@ -219,6 +243,7 @@ class RiskyPointMazeEnv(PointMazeEnv, _MazeWithRiskyTiles):
             start_noise_range=start_noise_range,
             render_mode=render_mode,
             maps=maps,
+            frame_skip=frame_skip,
         )
 
     # ---- geometry ------------------------------------------------------------------------------------------
@@ -307,6 +332,19 @@ class RiskyPointMazeEnv(PointMazeEnv, _MazeWithRiskyTiles):
         return row, col
 
     def step(self, action):
+        # The action is held for frame_skip physics steps; the episode ends at the first one that reaches the goal.
+        for _ in range(self.frame_skip):
+            obs = self._physics_step(action)
+            distance = self._goal_distance(obs)
+            if distance <= GOAL_RADIUS:
+                break
+        # Upstream's compute_reward/compute_terminated, computed from one distance (python floats, no arrays).
+        reward = (1.0 if distance <= GOAL_RADIUS else 0.0) if self.reward_type == "sparse" else math.exp(-distance)
+        # truncation is left to the TimeLimit wrapper added by gym.make
+        return obs, reward, distance <= GOAL_RADIUS, False, self._info(obs, reward, distance)
+
+    def _physics_step(self, action) -> np.ndarray:
+        """One MuJoCo step of 0.01 s, with the risky region's noise; the new observation."""
         data = self.point_env.data
         noisy = self.noise_std > 0.0 and self.in_risky_region(data.qpos[0], data.qpos[1])
         obs, _, _, _, _ = self.point_env.step(action)
@@ -315,11 +353,7 @@ class RiskyPointMazeEnv(PointMazeEnv, _MazeWithRiskyTiles):
         if not (abs(obs[2]) <= MAX_SPEED and abs(obs[3]) <= MAX_SPEED):
             data.qvel[:] = np.clip(data.qvel, -MAX_SPEED, MAX_SPEED)
             obs = np.concatenate([data.qpos, data.qvel])
-        # Upstream's compute_reward/compute_terminated, computed from one distance (python floats, no arrays).
-        distance = self._goal_distance(obs)
-        reward = (1.0 if distance <= GOAL_RADIUS else 0.0) if self.reward_type == "sparse" else math.exp(-distance)
-        # truncation is left to the TimeLimit wrapper added by gym.make
-        return obs, reward, distance <= GOAL_RADIUS, False, self._info(obs, reward, distance)
+        return obs
 
     def _kick(self, kick: np.ndarray) -> np.ndarray:
         """Add ``kick`` to ``(x, y, vx, vy)``, keep the ball out of the walls, and return the new observation.

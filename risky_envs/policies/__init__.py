@@ -19,6 +19,7 @@ _POLICIES = {
     "RiskyGridworld-v1": "risky_envs.policies.grid_planner:GridPathPolicy",
     "RiskyPointMaze-v0": "risky_envs.policies.maze_waypoints:MazeWaypointPolicy",
     "RiskyPointMaze-v1": "risky_envs.policies.maze_waypoints:MazeWaypointPolicy",
+    "RiskyPointMaze-v2": "risky_envs.policies.maze_waypoints:MazeWaypointPolicy",
     "RiskySwimmer-v0": "risky_envs.policies.swimmer_gait:SwimmerGaitPolicy",
     "RiskyAnt-v0": "risky_envs.policies.ant_mpc:AntMPCPolicy",
 }

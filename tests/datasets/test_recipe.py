@@ -42,8 +42,17 @@ def test_published_recipes_validate_and_match_their_file_names():
 def test_paper_sized_recipes_use_the_paper_segment_lengths_and_rules():
     for dataset_id in list_recipes(REPO_DATASETS):
         recipe = load_recipe(dataset_id, REPO_DATASETS)
-        # Paper lengths, except Ant (50: its episodes are shorter than 100 steps; datasets/README.md).
-        expected = 8 if "gridworld" in dataset_id else 50 if "ant" in dataset_id else 100
+        # Paper lengths, except Ant (50: its episodes are shorter than 100 steps; datasets/README.md) and
+        # RiskyPointMaze-v2 (10 of its steps are the paper's 100 MuJoCo steps, 1 s).
+        expected = (
+            8
+            if "gridworld" in dataset_id
+            else 50
+            if "ant" in dataset_id
+            else 10
+            if recipe.env_id == "RiskyPointMaze-v2"
+            else 100
+        )
         assert recipe.segment_length == expected
         if "crowd" not in dataset_id:
             kind = (
