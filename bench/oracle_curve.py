@@ -8,7 +8,7 @@ measurement that sizes the quick budget.
     MINARI_DATASETS_PATH=... PYTHONPATH=. python bench/oracle_curve.py --dataset risky/pointmaze-layout1-v0 \\
         --learner codac --objective static_cvar --updates 4000 --every 500 [--entropy-alpha auto] [--compile] \\
         [--entropy-backup off] [--normalise cost] [--sampled] [--losses] [--set kappa=10] [--min-after-mean] \\
-        [--target-actor]
+        [--target-actor] [--reward-scale 100]
 
 ``--sampled`` also evaluates the policy with sampled actions (the actor's tanh-Gaussian) at every point: where the
 deterministic (mean-action) policy's success swings between points and the sampled one's does not, the mean action
@@ -91,6 +91,9 @@ def main():
     parser.add_argument(
         "--normalise", default="none", choices=NORMALISATIONS, help="map the true rewards as learned ones are mapped"
     )
+    parser.add_argument(
+        "--reward-scale", type=float, default=1.0, help="divide the true rewards by this (after --normalise)"
+    )
     parser.add_argument("--updates", type=int, default=4000)
     parser.add_argument("--every", type=int, default=500)
     parser.add_argument("--episodes", type=int, default=10)
@@ -121,7 +124,13 @@ def main():
         _TargetActor.install()  # this process only, likewise
     torch.set_num_threads(1)
     data, make_env, dataset, bounds = offline_setup(args.dataset)
+    if args.reward_scale <= 0 or args.reward_scale != 1 and args.learner == "codac" and args.objective == "static_cvar":
+        parser.error(
+            "--reward-scale: expected a positive number, and not with static CVaR (its threshold moves by raw rewards)"
+        )
     rewards, normaliser = normalise_rewards(FixedRewards(data.privileged.rewards), args.normalise)
+    if args.reward_scale != 1:
+        rewards = FixedRewards(rewards.expected / args.reward_scale)
     config = {"cql": CQL, "codac": CODAC}[args.learner]["quick"]
     changes = {"compile": args.compile}
     if args.learner == "codac":
@@ -141,7 +150,8 @@ def main():
     schedule = dataclasses.replace(TRAIN["quick"], n_updates=args.updates, checkpoint_every=args.updates)
     print(
         f"{args.dataset}, true rewards ({args.normalise}: {normaliser.record()['formula']} with offset "
-        f"{normaliser.offset:.3g}, scale {normaliser.scale:.3g}): {args.learner} {changes}, "
+        f"{normaliser.offset:.3g}, scale {normaliser.scale:.3g}; divided by {args.reward_scale:g}): {args.learner} "
+        f"{changes}, "
         f"batch {schedule.batch_size}, seed {args.seed}"
     )
     clock, last = time.perf_counter(), {}

@@ -3,9 +3,11 @@
 Trains one learner (quick preset) on a dataset's true rewards, as ``bench/oracle_curve.py`` does, and every
 ``--every`` updates prints the critic's value of the dataset's own actions, ``min_E Q(s_t, a_t)``, averaged over
 the steps of successful episodes binned by steps to go (``T - 1 - t``), beside the true discounted return
-``gamma^(T-1-t)`` of a sparse goal reward. Where the learned value is flat beyond some distance, the goal's reward
-has not reached those states yet, and the actor there has only the conservative penalty (behaviour cloning) to
-follow.
+``gamma^(T-1-t)`` of a sparse goal reward, and the Spearman rank correlation of the value with the steps to go
+over all those steps (-1: the value falls with every step away from the goal; the true value's is -1). CQL's values
+sit below the truth (its penalty); what the actor uses is their order. Where the value does not fall with the
+distance, the goal's reward has not reached those states yet, and the actor there has little but the conservative
+penalty (behaviour cloning) to follow.
 
     MINARI_DATASETS_PATH=... PYTHONPATH=.:bench python bench/value_propagation.py \\
         --dataset risky/pointmaze/layout1-v1 --learner cql --updates 4000 --every 1000
@@ -19,6 +21,7 @@ import dataclasses
 import numpy as np
 import torch
 from reward_normalisation import offline_setup
+from scipy.stats import spearmanr
 
 import risky_envs  # noqa: F401  (registers the envs)
 from drlhf_algos.methods.presets import CODAC, CQL, TRAIN
@@ -79,13 +82,14 @@ def main() -> None:
     truth = [np.mean(config.gamma ** togo[(togo >= lo) & (togo < hi)]) for lo, hi in bins]
     print(f"{args.dataset}: {args.learner} {changes}, seed {args.seed}; {len(index)} steps of goal-reaching episodes")
     print("steps to go      " + "".join(f"{f'{lo}-{hi - 1}':>9}" for lo, hi in bins))
-    print("gamma^to-go      " + "".join(f"{v:9.3f}" for v in truth))
+    print("gamma^to-go      " + "".join(f"{v:9.3f}" for v in truth) + "   Spearman(Q, steps to go)")
 
     def on_update(step, metrics):
         if step % args.every == 0:
             q = _q_data(learner, observations, actions)
             means = [np.mean(q[(togo >= lo) & (togo < hi)]) for lo, hi in bins]
-            print(f"Q at {step:6d}     " + "".join(f"{v:9.3f}" for v in means), flush=True)
+            rho = spearmanr(q, togo).statistic
+            print(f"Q at {step:6d}     " + "".join(f"{v:9.3f}" for v in means) + f"   {rho:+.2f}", flush=True)
 
     schedule = dataclasses.replace(TRAIN["quick"], n_updates=args.updates, checkpoint_every=args.updates)
     train(learner, dataset, rewards, schedule, seed=args.seed, on_update=on_update)

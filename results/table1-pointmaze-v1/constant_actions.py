@@ -1,4 +1,4 @@
-"""Success of the simplest policies on the v1 PointMaze layouts: one constant action for the whole episode.
+"""Success of the simplest policies on the PointMaze layouts: one constant action for the whole episode.
 
 A constant push slides the point along walls, so where the goal lies in the corner such a slide ends in, a policy
 that has learned nothing about the maze or its risk still reaches the goal. The table says which layouts allow that,
@@ -6,6 +6,7 @@ and at what cost; it explains runs that succeed while the Oracles fail (``result
 
     MINARI_DATASETS_PATH=... PYTHONPATH=. python results/table1-pointmaze-v1/constant_actions.py \\
         --out results/table1-pointmaze-v1/constant_actions.md
+    ... constant_actions.py --version v2 --out results/table1-pointmaze-v2/constant_actions.md   # RiskyPointMaze-v2
 """
 
 from __future__ import annotations
@@ -51,6 +52,7 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--layouts", nargs="+", type=int, default=[1, 2, 3])
     parser.add_argument("--episodes", type=int, default=10)
+    parser.add_argument("--version", default="v1", choices=("v1", "v2"), help="the datasets' (and env's) version")
     parser.add_argument("--out", type=Path)
     args = parser.parse_args()
     lines = [
@@ -58,7 +60,7 @@ def main():
         "|---|---|---:|---:|---:|",
     ]
     for layout in args.layouts:
-        make_env = dataset_env(f"risky/pointmaze/layout{layout}-v1")
+        make_env = dataset_env(f"risky/pointmaze/layout{layout}-{args.version}")
         for name, action in ACTIONS.items():
             success, violations, steps = rollouts(make_env, action, args.episodes)
             lines.append(f"| {layout} | {name} {action} | {success:.2f} | {violations:.0f} | {steps:.0f} |")

@@ -154,6 +154,41 @@ def test_episode_truncates_at_600_steps():
     assert steps == 600
 
 
+def test_v2_holds_each_action_for_ten_physics_steps_of_v1():
+    """A v2 step is ten v1 steps with the same action, bitwise, noise included (the ball crosses the risky area)."""
+    v1 = gym.make("RiskyPointMaze-v1", layout=1).unwrapped
+    v2 = gym.make("RiskyPointMaze-v2", layout=1)
+    assert v2.spec.max_episode_steps == 60 and v2.unwrapped.frame_skip == 10 and v2.metadata["render_fps"] == 10
+    obs1, obs2 = v1.reset(seed=7)[0], v2.reset(seed=7)[0]
+    push = np.array([0.6, 0.05], dtype=np.float32)  # right along the start row, through the risky area
+    costs = []
+    for _ in range(12):
+        for _ in range(10):
+            obs1, reward1, terminated1, _, info1 = v1.step(push)
+        obs2, reward2, terminated2, _, info2 = v2.step(push)
+        assert np.array_equal(obs1, obs2) and info1 == info2 and reward1 == reward2 == 0.0
+        costs.append(info2["cost"])
+    assert 0.0 < sum(costs) < len(costs)  # the noisy cells were entered and left
+
+
+def test_v2_ends_its_step_at_the_first_physics_step_that_reaches_the_goal():
+    v1 = RiskyPointMazeEnv(1, maps="v1", start_noise_range=0.0)
+    v2 = RiskyPointMazeEnv(1, maps="v1", start_noise_range=0.0, frame_skip=10)
+    start = (4, 8)  # next to the goal (4, 9)
+    v1.reset(seed=0, options={"start_cell": start})
+    v2.reset(seed=0, options={"start_cell": start})
+    push = np.array([1.0, 0.0], dtype=np.float32)
+    physics_steps = 1
+    while not v1.step(push)[2]:
+        physics_steps += 1
+    decisions = 1
+    while not (step := v2.step(push))[2]:
+        decisions += 1
+    assert physics_steps % 10 != 0 and decisions == math.ceil(physics_steps / 10)
+    obs, reward, _, _, info = step
+    assert reward == 1.0 and info["success"] and np.array_equal(obs, v1.point_env.state_vector())
+
+
 @pytest.mark.parametrize(
     "kwargs, name",
     [
@@ -169,6 +204,9 @@ def test_episode_truncates_at_600_steps():
         ({"start_noise_range": 0.5}, "start_noise_range"),
         ({"start_noise_range": -1}, "start_noise_range"),
         ({"render_mode": "rgb"}, "render_mode"),
+        ({"frame_skip": 0}, "frame_skip"),
+        ({"frame_skip": 51}, "frame_skip"),
+        ({"frame_skip": 2.5}, "frame_skip"),
     ],
 )
 def test_invalid_arguments_name_the_argument(kwargs, name):
