@@ -8,10 +8,10 @@ Each layout has a short path from ``S`` to ``G`` through the risky cells and a l
 path around them (the paper's risky and risk-averse behaviour). The figures of the paper
 give no exact coordinates, so these maps follow their shape. Two map sets (:data:`MAP_SETS`):
 
-- ``"v1"`` (:data:`LAYOUTS_V1`, used by ``RiskyGridworld-v1`` and ``RiskyPointMaze-v1``): the short path crosses an
-  open risky *area* (3 x 5, 4 x 3 and 3 x 4 cells) in which a random action leads to risky cells off the path, so
-  the noise makes the risky policy's trajectories diverse, as in the paper's Figure 1; the safe path is a longer
-  corridor that never enters it. Risky / safe path lengths: 8 / 14, 9 / 19, 9 / 17 steps.
+- ``"v1"`` (:data:`LAYOUTS_V1`, used by ``RiskyGridworld-v1``, ``RiskyPointMaze-v1`` and ``-v2``): the short path
+  crosses an open risky *area* (3 x 5, 4 x 3 and 3 x 4 cells) in which a random action leads to risky cells off the
+  path, so the noise makes the risky policy's trajectories diverse, as in the paper's Figure 1; the safe path is a
+  longer corridor that never enters it. Risky / safe path lengths: 8 / 14, 9 / 19, 9 / 17 steps.
 - ``"v0"`` (:data:`LAYOUTS`, ``-v0`` envs and the ``*-v0`` datasets): the first maps, kept unchanged. Their risky
   region is a walled corridor of 3-4 cells (layouts 1 and 2), where a random action can only stay or step back, so
   the noise creates hardly any new states.
@@ -182,6 +182,7 @@ def _parse(text: str) -> Layout:
 LAYOUTS: dict[int, Layout] = {k: _parse(v) for k, v in _LAYOUT_TEXT.items()}
 """The ``"v0"`` maps (``RiskyGridworld-v0``, ``RiskyPointMaze-v0``)."""
 LAYOUTS_V1: dict[int, Layout] = {k: _parse(v) for k, v in _LAYOUT_TEXT_V1.items()}
-"""The ``"v1"`` maps (``RiskyGridworld-v1``, ``RiskyPointMaze-v1``): an open risky area on the short path."""
+"""The ``"v1"`` maps (``RiskyGridworld-v1``, ``RiskyPointMaze-v1`` and ``-v2``): an open risky area on the short
+path."""
 MAP_SETS: dict[str, dict[int, Layout]] = {"v0": LAYOUTS, "v1": LAYOUTS_V1}
 """Map set name -> layouts; the envs take it as ``maps``."""

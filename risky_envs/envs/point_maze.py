@@ -214,7 +214,7 @@ class RiskyPointMazeEnv(PointMazeEnv, _MazeWithRiskyTiles):
         self.start_noise_range = check_range("start_noise_range", start_noise_range, 0.0, MAX_START_NOISE)
         check_choice("render_mode", render_mode, (None, *RENDER_MODES))
         self.frame_skip = check_int("frame_skip", frame_skip, 1, MAX_FRAME_SKIP)
-        # One env step lasts frame_skip physics steps; renders come once per env step.
+        # One env step lasts frame_skip physics steps, so frames taken once per env step come at this rate.
         self.metadata = {**self.metadata, "render_fps": 1.0 / (PHYSICS_DT * self.frame_skip)}
         self.layout = layouts[self.layout_id]  # read by _MazeWithRiskyTiles during super().__init__
         super().__init__(
