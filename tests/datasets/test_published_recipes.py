@@ -24,6 +24,7 @@ TINY_RECIPES = [
     "risky/gridworld/layout1-tiny-v1",
     pytest.param("risky/pointmaze-layout1-tiny-v0", marks=pytest.mark.slow),
     pytest.param("risky/pointmaze/layout1-tiny-v1", marks=pytest.mark.slow),
+    pytest.param("risky/pointmaze/layout1-tiny-v2", marks=pytest.mark.slow),
     pytest.param("risky/swimmer-tiny-v0", marks=pytest.mark.slow),
     pytest.param("risky/ant-tiny-v0", marks=pytest.mark.slow),
 ]
