@@ -114,8 +114,14 @@ def main():
         help="the TD target's s' action from a Polyak-averaged actor, as CODAC's reference code (see _TargetActor)",
     )
     args = parser.parse_args()
-    if args.normalise != "none" and args.learner == "codac" and args.objective == "static_cvar":
-        parser.error("--normalise with static CVaR: the policy's threshold would move by the env's raw rewards")
+    if args.reward_scale <= 0:
+        parser.error(f"--reward-scale: expected a positive number, got {args.reward_scale:g}")
+    if (
+        (args.normalise != "none" or args.reward_scale != 1)
+        and args.learner == "codac"
+        and args.objective == "static_cvar"
+    ):
+        parser.error("--normalise or --reward-scale with static CVaR: the policy's threshold would move by raw rewards")
     if args.min_after_mean:
         if (args.learner, args.objective) != ("codac", "expectation"):
             parser.error("--min-after-mean is for --learner codac --objective expectation")
@@ -124,10 +130,6 @@ def main():
         _TargetActor.install()  # this process only, likewise
     torch.set_num_threads(1)
     data, make_env, dataset, bounds = offline_setup(args.dataset)
-    if args.reward_scale <= 0 or args.reward_scale != 1 and args.learner == "codac" and args.objective == "static_cvar":
-        parser.error(
-            "--reward-scale: expected a positive number, and not with static CVaR (its threshold moves by raw rewards)"
-        )
     rewards, normaliser = normalise_rewards(FixedRewards(data.privileged.rewards), args.normalise)
     if args.reward_scale != 1:
         rewards = FixedRewards(rewards.expected / args.reward_scale)

@@ -34,8 +34,6 @@ dynamics (upstream clips the velocity to 5 before each physics step) and is seld
 90 wall-slamming episodes at the largest noise), but it gives the observation space finite bounds."""
 MAX_START_NOISE = 0.4
 """Largest ``start_noise_range``: the ball (radius 0.1) then starts inside its 1 x 1 start cell."""
-PHYSICS_DT = 0.01
-"""Seconds per MuJoCo step (upstream's point model)."""
 MAX_FRAME_SKIP = 50
 """Largest ``frame_skip``: half a second per decision."""
 
@@ -214,8 +212,6 @@ class RiskyPointMazeEnv(PointMazeEnv, _MazeWithRiskyTiles):
         self.start_noise_range = check_range("start_noise_range", start_noise_range, 0.0, MAX_START_NOISE)
         check_choice("render_mode", render_mode, (None, *RENDER_MODES))
         self.frame_skip = check_int("frame_skip", frame_skip, 1, MAX_FRAME_SKIP)
-        # One env step lasts frame_skip physics steps, so frames taken once per env step come at this rate.
-        self.metadata = {**self.metadata, "render_fps": 1.0 / (PHYSICS_DT * self.frame_skip)}
         self.layout = layouts[self.layout_id]  # read by _MazeWithRiskyTiles during super().__init__
         super().__init__(
             maze_map=to_maze_map(self.layout),
@@ -227,6 +223,8 @@ class RiskyPointMazeEnv(PointMazeEnv, _MazeWithRiskyTiles):
         # The model is compiled: drop the temporary MJCF that upstream leaves behind in the temp directory.
         os.remove(self.tmp_xml_file_path)
         self.point_env.mujoco_renderer.default_cam_config = TOP_DOWN_CAMERA
+        # One env step lasts frame_skip physics steps, so frames taken once per env step come at this rate.
+        self.metadata = {**self.metadata, "render_fps": 1.0 / (self.point_env.dt * self.frame_skip)}
         x_extent, y_extent = self.maze.x_map_center, self.maze.y_map_center
         high = np.array([x_extent, y_extent, MAX_SPEED, MAX_SPEED])
         self.observation_space = spaces.Box(-high, high, dtype=np.float64)
