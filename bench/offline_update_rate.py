@@ -12,8 +12,10 @@ through one batched pass; ``compiled`` is ours with ``compile=True`` (``torch.co
 forward and backward). The first compiled update includes compilation: its seconds and the break-even number of
 updates (compilation / time saved per update) are printed. ``population xS`` (discrete learners; ``--population``,
 default 4) trains S seeds as one batched population (``train_population``); its rate counts seed-updates per second,
-so it compares per seed with the others. Runs alternate (ours, compiled, peer, ...) so load
-changes on a shared machine hit all alike; medians are printed, then ratios against the peer.
+so it compares per seed with the others. Runs alternate (ours, compiled, peer, ...) so load changes on a shared
+machine hit all alike; medians are printed, then ratios against the peer. For ours (eager) and the peer, the update's
+matrix products are recorded and replayed alone (``matmul_floor``): no layout of the same products runs faster at
+fp32, so the peer's time over the smaller of the two floors is the ceiling of any speed-up.
 
 Run: ``python bench/offline_update_rate.py --shape quick [--seconds 4] [--rounds 3]
 [--learners cql codac dcql dcodac] [--bf16] [--population 4]``. d3rlpy's CQL is measured too if importable
@@ -31,6 +33,7 @@ import time
 import numpy as np
 import torch
 from corl_style import CorlStyleCODAC, CorlStyleCQL, CorlStyleDiscreteCODAC, CorlStyleDiscreteCQL, Shapes
+from torch.utils._python_dispatch import TorchDispatchMode
 from torch.utils.flop_counter import FlopCounterMode
 
 from drlhf_algos.offline import CODACConfig, CQLConfig, FixedRewards, OfflineDataset, make_learner
@@ -113,6 +116,46 @@ def _flops(step) -> int:
     return counter.get_total_flops()
 
 
+_MATMULS = {torch.ops.aten.mm.default, torch.ops.aten.addmm.default, torch.ops.aten.bmm.default}
+_MATMULS |= {torch.ops.aten.baddbmm.default}
+
+
+class _MatmulRecorder(TorchDispatchMode):
+    """Records the matrix products one update runs: op and each tensor argument's shape and strides."""
+
+    def __init__(self):
+        super().__init__()
+        self.calls = []
+
+    def __torch_dispatch__(self, func, types, args=(), kwargs=None):
+        if func in _MATMULS:
+            layout = [(a.shape, a.stride()) if isinstance(a, torch.Tensor) else a for a in args]
+            self.calls.append((func, layout))
+        return func(*args, **(kwargs or {}))
+
+
+def _like(layout) -> torch.Tensor:
+    shape, stride = layout  # storage wide enough for any strides (slices, transposes, broadcasts)
+    return torch.randn(1 + sum((n - 1) * k for n, k in zip(shape, stride, strict=True))).as_strided(shape, stride)
+
+
+def matmul_floor(step, repeats: int = 5) -> float:
+    """Seconds that one update's matrix products alone take, replayed on random tensors of the same shapes and
+    strides: the time an update would take if everything else in it (elementwise work, autograd, the optimiser,
+    Python) cost nothing. A layout of the same products cannot run faster than this at fp32."""
+    recorder = _MatmulRecorder()
+    with recorder:
+        step()
+    calls = [(func, [_like(a) if isinstance(a, tuple) else a for a in layout]) for func, layout in recorder.calls]
+    best = math.inf
+    for _ in range(repeats):
+        start = time.perf_counter()
+        for func, args in calls:
+            func(*args)
+        best = min(best, time.perf_counter() - start)
+    return best
+
+
 def matmul_peak(dtype=torch.float32, size: int = 2048, repeats: int = 10) -> float:
     """Best FLOP/s of a size x size matmul (sgemm for float32)."""
     a, b = torch.randn(size, size, dtype=dtype), torch.randn(size, size, dtype=dtype)
@@ -168,12 +211,13 @@ def _measure(name: str, s: Shapes, args, rng) -> dict:
     steps["compiled"]()  # compilation (or a cache hit) happens here
     compile_s = time.perf_counter() - start
     flops = {label: _flops(step) for label, step in steps.items() if label in ("eager", "CORL-style")}
+    floors = {label: matmul_floor(step) for label, step in steps.items() if label in ("eager", "CORL-style")}
     rates = {label: [] for label in steps}
     for _ in range(args.rounds):
         for label, step in steps.items():
             rates[label].append(_rate(step, args.seconds) * getattr(step, "seed_updates", 1))
     median = {label: statistics.median(r) for label, r in rates.items()}
-    return {"median": median, "rates": rates, "flops": flops, "compile_s": compile_s}
+    return {"median": median, "rates": rates, "flops": flops, "floors": floors, "compile_s": compile_s}
 
 
 def main():
@@ -211,11 +255,16 @@ def _report(name: str, r: dict, peak: float) -> None:
         extra = ""
         if label in r["flops"]:
             extra = f"  {r['flops'][label] / 1e9:.3f} GFLOP/update, {rate * r['flops'][label] / peak:.0%} of peak"
+            floor = r["floors"][label]
+            extra += f"; its matmuls alone {floor * 1e3:.1f} ms = {1 / floor:.1f} upd/s ({floor * rate:.0%} of its"
+            extra += " time)"
         rounds = ", ".join(f"{x:.1f}" for x in r["rates"][label])
         print(f"{name:7s} {label:11s} {rate:7.1f} upd/s  (rounds: {rounds}){extra}")
     m = r["median"]
     saved = 1 / m["eager"] - 1 / m["compiled"]
     even = f"{r['compile_s'] / saved:.0f} updates" if saved > 0 else "never (compiled is not faster)"
+    ceiling = 1 / (min(r["floors"].values()) * m["CORL-style"])
+    print(f"{name:7s} ceiling at fp32: an update that is only these matmuls runs {ceiling:.2f}x the CORL-style loop")
     print(f"{name:7s} first compiled update (compilation) {r['compile_s']:.1f} s; break-even after {even}", flush=True)
 
 
