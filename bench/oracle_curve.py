@@ -18,13 +18,12 @@ stalls on a wall that the sampled actions get past.
 from __future__ import annotations
 
 import argparse
-import ast
 import copy
 import dataclasses
 import time
 
 import torch
-from reward_normalisation import offline_setup, rollouts
+from reward_normalisation import config_overrides, offline_setup, rollouts
 
 import risky_envs  # noqa: F401  (registers the envs)
 from drlhf_algos.methods.presets import CODAC, CQL, TRAIN
@@ -141,12 +140,7 @@ def main():
         changes["entropy_alpha"] = None if args.entropy_alpha == "auto" else float(args.entropy_alpha)
     if args.entropy_backup is not None:
         changes["backup_entropy"] = args.entropy_backup == "on"
-    fields = {field.name for field in dataclasses.fields(config)}
-    for item in args.set:
-        name, _, value = item.partition("=")
-        if name not in fields or not value:
-            parser.error(f"--set {item!r}: expected FIELD=VALUE with FIELD one of {sorted(fields)}")
-        changes[name] = ast.literal_eval(value)
+    changes.update(config_overrides(parser, config, args.set))
     config = dataclasses.replace(config, **changes)
     learner = make_learner(config, dataset, rewards, seed=args.seed, **bounds)
     schedule = dataclasses.replace(TRAIN["quick"], n_updates=args.updates, checkpoint_every=args.updates)

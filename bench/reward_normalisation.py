@@ -13,6 +13,7 @@ offset Bradley-Terry leaves free) and one line per (seed, mode).
 from __future__ import annotations
 
 import argparse
+import ast
 import dataclasses
 import time
 
@@ -47,6 +48,20 @@ def offline_setup(dataset_id: str):
         space = make_env().action_space
         bounds = {"action_low": space.low, "action_high": space.high}
     return data, make_env, dataset, bounds
+
+
+def config_overrides(parser: argparse.ArgumentParser, config, items: list[str]) -> dict:
+    """``--set FIELD=VALUE`` items -> {field: value} for a learner config; a bad item is a parser error."""
+    fields, changes = {field.name for field in dataclasses.fields(config)}, {}
+    for item in items:
+        name, _, value = item.partition("=")
+        try:
+            changes[name] = ast.literal_eval(value)
+        except (ValueError, SyntaxError):
+            name = None
+        if name not in fields:
+            parser.error(f"--set {item!r}: expected FIELD=VALUE with FIELD one of {sorted(fields)}")
+    return changes
 
 
 def rollouts(policy, make_env, episodes: int, seed: int, deterministic: bool = True) -> dict:
