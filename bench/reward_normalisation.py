@@ -55,12 +55,12 @@ def config_overrides(parser: argparse.ArgumentParser, config, items: list[str]) 
     fields, changes = {field.name for field in dataclasses.fields(config)}, {}
     for item in items:
         name, _, value = item.partition("=")
+        if name not in fields:
+            parser.error(f"--set {item!r}: expected FIELD=VALUE with FIELD one of {sorted(fields)}")
         try:
             changes[name] = ast.literal_eval(value)
         except (ValueError, SyntaxError):
-            name = None
-        if name not in fields:
-            parser.error(f"--set {item!r}: expected FIELD=VALUE with FIELD one of {sorted(fields)}")
+            parser.error(f"--set {item!r}: VALUE must be a Python literal (1.0, False, None, (128, 128))")
     return changes
 
 
