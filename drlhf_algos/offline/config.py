@@ -110,9 +110,9 @@ class CODACConfig(CQLConfig):
 
     layer_norm: bool = True
     """LayerNorm after each hidden layer of the critics (CODAC default). On RiskySwimmer-v0's true reward at the
-    quick budget, this together with the backed-up fixed entropy below leaves the CODAC Oracle 0.2-0.6 below CQL;
-    with neither (no LayerNorm, alpha tuned and not backed up, as CQL) it comes within 0-0.2, and either change
-    alone does not help (``results/README.md``, Swimmer section)."""
+    quick budget, this together with the backed-up fixed entropy below leaves the CODAC Oracle 0.4-0.8 below CQL;
+    with neither (no LayerNorm, alpha tuned and not backed up, as CQL) it comes within 0-0.4 (0.15 on average over
+    four seeds), and either change alone does not help (``results/README.md``, Swimmer section)."""
     backup_entropy: bool = True
     """Subtract ``alpha * log pi(a'|s')`` from the target quantiles, as CODAC does."""
     entropy_alpha: float | None = 0.2
