@@ -116,8 +116,12 @@ def _flops(step) -> int:
     return counter.get_total_flops()
 
 
-_MATMULS = {torch.ops.aten.mm.default, torch.ops.aten.addmm.default, torch.ops.aten.bmm.default}
-_MATMULS |= {torch.ops.aten.baddbmm.default}
+_MATMULS = {
+    torch.ops.aten.mm.default,
+    torch.ops.aten.addmm.default,
+    torch.ops.aten.bmm.default,
+    torch.ops.aten.baddbmm.default,
+}  # every matrix product FlopCounterMode counts in these updates (checked: the recorded FLOPs equal its total)
 
 
 class _MatmulRecorder(TorchDispatchMode):

@@ -28,7 +28,7 @@ from scipy.stats import spearmanr
 
 import risky_envs  # noqa: F401  (registers the envs)
 from drlhf_algos.methods.presets import CODAC, CQL, TRAIN
-from drlhf_algos.offline import FixedRewards, make_learner, train
+from drlhf_algos.offline import CODACConfig, FixedRewards, make_learner, train
 
 _BINS = (0, 5, 10, 20, 40, 80, 160, 320, 640)
 
@@ -38,7 +38,7 @@ def _q_data(learner, observations: np.ndarray, actions: np.ndarray) -> np.ndarra
     the midpoint fractions, so the figure carries no sampling noise)."""
     with torch.no_grad():
         rows = learner.critic_inputs(torch.as_tensor(observations), torch.as_tensor(actions))
-        if not hasattr(learner, "_q"):
+        if isinstance(learner.config, CODACConfig):
             n = learner.config.n_quantiles
             taus = ((torch.arange(n) + 0.5) / n).expand(rows.shape[0], n)
             return learner.critic(rows, taus).amin(0).mean(-1).numpy()
