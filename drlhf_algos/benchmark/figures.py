@@ -41,9 +41,11 @@ BAND_REPS = 2000  # bootstrap replicates per curve band (percentiles of a smooth
 _GRID_JITTER = 0.3  # spread of the per-episode offsets on grids, in cells
 
 
-def _wrap(text: str, fig: Figure) -> str:
-    """``text`` broken into lines that fit the figure's width (about 11 characters per inch at the title size)."""
-    return textwrap.fill(text, width=max(int(fig.get_figwidth() * 11), 30))
+def _wrap(text: str, inches: float) -> str:
+    """``text`` broken into lines that fit ``inches`` of width (about 11 characters per inch at the title size):
+    a figure's title, or a panel's, whose label may carry a method's overrides."""
+    width = max(int(inches * 11), 30)  # whole words only: a method's name is not split at its hyphens
+    return textwrap.fill(text, width=width, break_on_hyphens=False, break_long_words=False)
 
 
 def _save(fig: Figure, path: Path) -> Path:
@@ -146,11 +148,11 @@ def draw_trajectories(rows: dict[str, list[RunRecord]], title: str, path: Path) 
             for e, points in enumerate(episodes):
                 offset = _GRID_JITTER * ((e + 0.5) / len(episodes) - 0.5) if jitter else 0.0
                 ax.plot(*(points + offset).T, color=colour_of[record.seed], alpha=0.7, linewidth=1.2, zorder=3)
-        ax.set_title(label)
+        ax.set_title(_wrap(label, PANEL_INCHES))
     # One legend for the figure, outside the panels: inside, it would hide the start, the goal or the paths.
     handles = [axes[0].plot([], [], color=colour_of[seed])[0] for seed in seeds]
     fig.legend(handles, [f"seed {seed}" for seed in seeds], loc="outside lower center", ncols=len(seeds))
-    fig.suptitle(_wrap(f"Evaluation trajectories: {title}", fig))
+    fig.suptitle(_wrap(f"Evaluation trajectories: {title}", fig.get_figwidth()))
     return _save(fig, path)
 
 
@@ -190,8 +192,8 @@ def draw_reward_maps(rows: dict[str, list[RunRecord]], title: str, path: Path) -
             fig.colorbar(image, ax=ax, shrink=0.8)
             _draw_cells_overlay(ax, geometry)
             _write_values(ax, image, values, n_cols)
-            ax.set_title(f"{label}: reward {what} (seed {record.seed})", fontsize="medium")
-    fig.suptitle(_wrap(f"Learned reward per cell: {title}", fig))
+            ax.set_title(_wrap(f"{label}: reward {what} (seed {record.seed})", PANEL_INCHES), fontsize="medium")
+    fig.suptitle(_wrap(f"Learned reward per cell: {title}", fig.get_figwidth()))
     return _save(fig, path)
 
 
@@ -256,7 +258,9 @@ def draw_curves(rows: dict[str, list[RunRecord]], title: str, path: Path) -> Pat
         ax.set_ylabel(ylabel)
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize="small")
-    fig.suptitle(_wrap(f"Evaluation during training (mean over seeds, 95% bootstrap band): {title}", fig))
+    fig.suptitle(
+        _wrap(f"Evaluation during training (mean over seeds, 95% bootstrap band): {title}", fig.get_figwidth())
+    )
     return _save(fig, path)
 
 

@@ -262,6 +262,16 @@ def test_figures_are_pngs_with_the_risky_region_in_red(tmp_path):
     assert _red_pixels(plain) == 0  # so the red above is the risky region, not anything else drawn
 
 
+def test_panel_titles_wrap_to_the_panel_width_keeping_every_word():
+    from drlhf_algos.benchmark.figures import PANEL_INCHES, _wrap
+
+    label = "D-RLHF-Uniform [offline.backup_entropy=False, offline.entropy_alpha=None, offline.layer_norm=False]"
+    lines = _wrap(label, PANEL_INCHES).splitlines()
+    assert len(lines) == 4 and max(map(len, lines)) <= PANEL_INCHES * 11  # one 4-inch panel holds ~44 characters
+    assert " ".join(lines) == label
+    assert _wrap("RLHF", PANEL_INCHES) == "RLHF"
+
+
 def test_runs_without_extras_draw_nothing_and_bad_extras_name_the_field(tmp_path):
     assert draw_figures(load_results(_write_run(tmp_path / "r", "RLHF", 0, [1.0], [0.0]).parents[1]), tmp_path) == []
     extra = _figure_extra(0, GEOMETRY)
