@@ -61,6 +61,8 @@ def main() -> None:
     rewards = FixedRewards(data.privileged.rewards)
     config = CQL["quick"] if args.learner == "cql" else dataclasses.replace(CODAC["quick"], objective="expectation")
     config = dataclasses.replace(config, **config_overrides(parser, config, args.set))
+    if getattr(config, "objective", "expectation") != "expectation":
+        parser.error("--set objective: only expectation (a static-CVaR critic also takes a threshold input)")
     learner = make_learner(config, dataset, rewards, seed=args.seed, **bounds)
     # Per-episode sums from the end, by the dataset's own episode walk: the steps of episodes that end at the goal
     # (a termination), their steps to go, and their true discounted returns.
