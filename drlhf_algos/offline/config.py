@@ -6,11 +6,13 @@ conservative penalty with 10 sampled actions and weight 10, Lagrange threshold 1
 1000 updates. The paper methods' presets (``quick``, ``paper``, ``micro``) are in
 :mod:`drlhf_algos.methods.presets`.
 
-Entropy, per learner: CODAC (both presets) fixes the temperature at 0.2 and backs ``-alpha log pi`` up, as
-CODAC's risky-navigation runs do (``--entropy false``: fixed alpha 0.2, the backup always on); CQL tunes alpha
-towards ``-act_dim`` and does not back it up, as CORL's ``cql.py`` does. A tuned alpha starts at 1.0 and Adam moves
-log alpha by about ``alpha_lr`` per update, so over a quick budget it stays above 0.5: with a backup that outweighs
-rewards of order 1 per step (the normalised learned rewards), without one it only keeps CQL's actor stochastic.
+Entropy, per learner: CODAC's defaults (and the ``paper`` preset) fix the temperature at 0.2 and back
+``-alpha log pi`` up, as CODAC's risky-navigation runs do (``--entropy false``: fixed alpha 0.2, the backup always
+on); CQL tunes alpha towards ``-act_dim`` and does not back it up, as CORL's ``cql.py`` does, and so does CODAC at
+the ``quick`` preset (with CQL's critic, no LayerNorm; see ``CODACConfig.layer_norm``). A tuned alpha starts at
+1.0 and Adam moves log alpha by about ``alpha_lr`` per update, so over a quick budget it stays above 0.5: with a
+backup that outweighs rewards of order 1 per step (the normalised learned rewards), without one it only keeps the
+actor stochastic.
 """
 
 from __future__ import annotations
@@ -109,10 +111,11 @@ class CODACConfig(CQLConfig):
     """CODAC (Ma et al. 2021): conservative quantile critics; objective expectation, CVaR, or static CVaR."""
 
     layer_norm: bool = True
-    """LayerNorm after each hidden layer of the critics (CODAC default). On RiskySwimmer-v0's true reward at the
-    quick budget, this together with the backed-up fixed entropy below leaves the CODAC Oracle 0.4-0.8 below CQL;
-    with neither (no LayerNorm, alpha tuned and not backed up, as CQL) it comes within 0-0.4 (0.15 on average over
-    four seeds), and either change alone does not help (``results/README.md``, Swimmer section)."""
+    """LayerNorm after each hidden layer of the critics (CODAC default; the ``quick`` preset turns it off). On
+    RiskySwimmer-v0's true reward at the quick budget, this together with the backed-up fixed entropy below left the
+    CODAC Oracle 0.4-0.8 below CQL; with neither (no LayerNorm, alpha tuned and not backed up, as CQL) it came
+    within 0-0.4 (0.15 on average over four seeds), and either change alone did not help (``results/README.md``,
+    Swimmer section)."""
     backup_entropy: bool = True
     """Subtract ``alpha * log pi(a'|s')`` from the target quantiles, as CODAC does."""
     entropy_alpha: float | None = 0.2
