@@ -16,7 +16,12 @@ them open:
   critic is exact, without needing a q-free critic.
 - **Ties.** When q lies below every quantile, W = 0 for all actions (all are CVaR-optimal); we break such ties by
   the mean, ``score = W + 1e-3 * mean``, so the agent keeps making progress.
-- The network input is q scaled to [-1, 1] over the range.
+- **Thresholds beyond the range.** The network input is q scaled to [-1, 1] over the range, and clamped there.
+  Along an episode q moves by ``1 / gamma`` per step, so a return that strays from the planned quantile drives q
+  far out of the range (on RiskySwimmer-v0, scaled values of 10^4 after 600 steps), where a network only
+  extrapolates. Beyond the range W's maximiser no longer depends on q: above it (q over every return) W = E[Z] - q,
+  whose best action is the mean's, as at the upper edge; below it W = 0 for every action and the mean breaks the
+  tie, as at the lower edge. So the edge's input is the right one there; the score itself uses q unclamped.
 """
 
 from __future__ import annotations
@@ -84,9 +89,10 @@ class ThresholdScaler(torch.nn.Module):
         return torch.linspace(self.low, self.high, n, device=self.bounds.device)
 
     def augment(self, x: torch.Tensor, threshold: torch.Tensor) -> torch.Tensor:
-        """Append the scaled threshold ((B,), or (S, B)) to x ((B, d), or (S, B, d)) -> ([S,] B, d + 1)."""
+        """Append the scaled threshold ((B,), or (S, B)), clamped to [-1, 1], to x ((B, d), or (S, B, d)) ->
+        ([S,] B, d + 1)."""
         low, high = self.bounds[..., :1], self.bounds[..., 1:]
-        scaled = 2 * (threshold - low) / (high - low) - 1
+        scaled = (2 * (threshold - low) / (high - low) - 1).clamp(-1.0, 1.0)
         return torch.cat([x, scaled.unsqueeze(-1)], dim=-1)
 
 

@@ -171,6 +171,28 @@ def test_static_cvar_threshold_moves_by_the_observed_reward(discrete_data):
     assert q1[0] == pytest.approx((q0[0] - reward) / GAMMA)
 
 
+@pytest.mark.parametrize("kind", ["discrete", "continuous"])
+def test_static_cvar_thresholds_beyond_the_range_act_as_at_its_edge(discrete_data, continuous_data, kind):
+    """q drifts out of the trained range along long episodes (q <- (q - r) / gamma); the networks then see the
+    edge's input, where W's maximiser is the one beyond the edge, instead of extrapolating (static_cvar)."""
+    data, obs = (discrete_data, np.eye(4, dtype=np.float32)) if kind == "discrete" else (continuous_data, None)
+    policy = _learned(CONTINUOUS["static"] if kind == "continuous" else DISCRETE["static"], data)
+    if obs is None:
+        obs = np.stack([np.array([x, 1.0], np.float32) for x in (0.0, 0.5, 1.0, 1.5)])
+    obs = torch.as_tensor(obs)
+    low, high = policy.scaler.low, policy.scaler.high
+    for edge, beyond in ((high, high + 1e4), (low, low - 1e4)):
+        at_edge, far = torch.full((len(obs),), edge), torch.full((len(obs),), beyond)
+        if kind == "continuous":
+            actions = policy._act(obs, at_edge)
+            assert torch.equal(policy._act(obs, far), actions)
+            assert torch.equal(policy._quantiles(obs, far, actions), policy._quantiles(obs, at_edge, actions))
+        else:
+            assert torch.equal(policy._quantiles(obs, far), policy._quantiles(obs, at_edge))
+    inside = torch.full((len(obs),), (low + high) / 2)
+    assert not torch.equal(policy.scaler.augment(obs, inside), policy.scaler.augment(obs, far))
+
+
 def test_static_cvar_reward_fn_replaces_observe_reward(discrete_data):
     base = _learned(DISCRETE["static"], discrete_data)
     policy = StaticCVaRPolicy(
