@@ -8,11 +8,13 @@ measurement that sizes the quick budget.
     MINARI_DATASETS_PATH=... PYTHONPATH=. python bench/oracle_curve.py --dataset risky/pointmaze-layout1-v0 \\
         --learner codac --objective static_cvar --updates 4000 --every 500 [--entropy-alpha auto] [--compile] \\
         [--entropy-backup off] [--normalise cost] [--sampled] [--losses] [--set kappa=10] [--min-after-mean] \\
-        [--target-actor] [--reward-scale 100]
+        [--target-actor] [--reward-scale 100] [--unclamped-threshold]
 
 ``--sampled`` also evaluates the policy with sampled actions (the actor's tanh-Gaussian) at every point: where the
 deterministic (mean-action) policy's success swings between points and the sampled one's does not, the mean action
-stalls on a wall that the sampled actions get past.
+stalls on a wall that the sampled actions get past. For a static-CVaR policy each point also says where its
+threshold q went relative to the range the networks were trained on; ``--unclamped-threshold`` shows the networks
+q without the library's clamp to that range, as the library did before it.
 """
 
 from __future__ import annotations
@@ -34,6 +36,7 @@ from drlhf_algos.offline import (
     learned_policy,
     make_learner,
     normalise_rewards,
+    static_cvar,
     train,
 )
 from drlhf_algos.offline.networks import soft_update_
@@ -48,6 +51,12 @@ def _min_after_mean(self, ctx_now, actions, threshold):
     min over critics (the library takes the min over critics at each fraction, then the mean)."""
     taus = torch.rand(actions.shape[0], self.config.n_quantiles, device=self.device)
     return self.critic(self.critic_inputs(ctx_now, actions), taus).mean(-1).amin(0)
+
+
+def _unclamped_augment(self, x, threshold):
+    """``ThresholdScaler.augment`` without the clamp to [-1, 1]: far outside the range the networks extrapolate."""
+    low, high = self.bounds[..., :1], self.bounds[..., 1:]
+    return torch.cat([x, (2 * (threshold - low) / (high - low) - 1).unsqueeze(-1)], dim=-1)
 
 
 class _TargetActor:
@@ -108,6 +117,11 @@ def main():
         help="CODAC expectation only: the actor's score as CODAC's reference code takes it (see _min_after_mean)",
     )
     parser.add_argument(
+        "--unclamped-threshold",
+        action="store_true",
+        help="static CVaR: the networks see q scaled but not clamped to its range (the library before the clamp)",
+    )
+    parser.add_argument(
         "--target-actor",
         action="store_true",
         help="the TD target's s' action from a Polyak-averaged actor, as CODAC's reference code (see _TargetActor)",
@@ -127,6 +141,10 @@ def main():
         codac.CODAC.actor_score = _min_after_mean  # this process only: an experiment, not a library switch
     if args.target_actor:
         _TargetActor.install()  # this process only, likewise
+    if args.unclamped_threshold:
+        if (args.learner, args.objective) != ("codac", "static_cvar"):
+            parser.error("--unclamped-threshold is for --learner codac --objective static_cvar")
+        static_cvar.ThresholdScaler.augment = _unclamped_augment  # this process only, likewise
     torch.set_num_threads(1)
     data, make_env, dataset, bounds = offline_setup(args.dataset)
     rewards, normaliser = normalise_rewards(FixedRewards(data.privileged.rewards), args.normalise)
@@ -168,7 +186,8 @@ def main():
                 alpha += "".join(f"  {name} {metrics[name]:.4g}" for name in _LOSSES if name in metrics)
             print(
                 f"update {step:6d}: success {result['success']:.2f}  return {result['return']:+.2f}  violations "
-                f"{result['violations']:.1f}{alpha}  failed end at {result['failed_end']}{sampled}  "
+                f"{result['violations']:.1f}{alpha}  failed end at {result['failed_end']}{sampled}"
+                f"{'  ' + result['threshold'] if 'threshold' in result else ''}  "
                 f"({time.perf_counter() - clock:.0f} s)",
                 flush=True,
             )

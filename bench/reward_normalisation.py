@@ -67,23 +67,35 @@ def config_overrides(parser: argparse.ArgumentParser, config, items: list[str]) 
 def rollouts(policy, make_env, episodes: int, seed: int, deterministic: bool = True) -> dict:
     """Success rate, mean return and mean violations of ``policy`` over ``episodes`` episodes of
     :func:`drlhf_algos.evaluate` (which resets the policy and feeds a static-CVaR policy its rewards), and the
-    median of the first two observation entries where the failed episodes ended (None if none failed)."""
-    last = {}  # episode -> its last observation's first two entries ((x, y) on the maze and MuJoCo envs)
-    result = evaluate(
-        policy,
-        make_env,
-        n_episodes=episodes,
-        seed=seed,
-        deterministic=deterministic,
-        on_step=lambda episode, obs, info: last.__setitem__(episode, np.asarray(obs, dtype=float)[:2]),
-    )
+    median of the first two observation entries where the failed episodes ended (None if none failed). For a
+    static-CVaR policy also ``threshold``: where its threshold q went relative to the range its networks were
+    trained on (share of steps outside it, median first step outside, largest |q| scaled to [-1, 1] over it)."""
+    last, scaled = {}, {}  # episode -> its last observation's first two entries; episode -> scaled q per step
+    scaler = getattr(policy, "scaler", None)
+
+    def on_step(episode, obs, info):
+        last[episode] = np.asarray(obs, dtype=float)[:2]
+        if scaler is not None and policy.threshold is not None:  # None before an episode's first action
+            q = float(policy.threshold[0])
+            scaled.setdefault(episode, []).append(2 * (q - scaler.low) / (scaler.high - scaler.low) - 1)
+
+    result = evaluate(policy, make_env, n_episodes=episodes, seed=seed, deterministic=deterministic, on_step=on_step)
     failed = [last[i] for i, success in enumerate(result.episode_successes) if not success]
-    return {
+    out = {
         "success": float(np.mean(result.episode_successes)),
         "return": float(np.mean(result.episode_rewards)),
         "violations": float(np.mean(result.episode_violations)),
         "failed_end": np.median(failed, axis=0).round(2).tolist() if failed else None,
     }
+    if scaled:
+        outside = [np.abs(np.asarray(v)) > 1 for v in scaled.values()]
+        exits = [int(np.argmax(o)) for o in outside if o.any()]
+        out["threshold"] = (
+            f"q outside its range on {np.mean(np.concatenate(outside)):.0%} of steps, first at step "
+            f"{int(np.median(exits)) if exits else None} (median), max |scaled q| "
+            f"{max(np.abs(v).max() for v in scaled.values()):.3g}"
+        )
+    return out
 
 
 def main():

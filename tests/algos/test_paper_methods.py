@@ -42,7 +42,6 @@ def test_every_registered_paper_method_has_a_config_per_preset():
         method_config("PPO")
 
 
-
 def test_quick_codac_is_quicks_cql_plus_quantiles_and_paper_keeps_codacs_defaults():
     """The quick preset gives CODAC CQL's critic and entropy treatment (the Swimmer finding in presets.py); the
     paper preset keeps CODAC's LayerNorm and backed-up fixed temperature. A field added to CQLConfig is covered."""
@@ -57,6 +56,7 @@ def test_quick_codac_is_quicks_cql_plus_quantiles_and_paper_keeps_codacs_default
     defaults = CODACConfig()
     assert (paper.layer_norm, paper.entropy_alpha, paper.backup_entropy) == (True, 0.2, True)
     assert (defaults.layer_norm, defaults.entropy_alpha, defaults.backup_entropy) == (True, 0.2, True)
+
 
 def test_every_paper_method_runs_and_reports_what_the_figures_need(minari_root, tmp_path, monkeypatch):
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(minari_root))
