@@ -26,6 +26,7 @@ class Shapes:
     hidden: tuple[int, ...]
     k: int  # sampled actions per state and source
     n_tau: int  # quantile fractions (and target fractions)
+    layer_norm: bool = True  # LayerNorm in the quantile critics (CODAC's; the quick preset has none)
 
 
 def _mlp(in_dim, out_dim, hidden, layer_norm=False):
@@ -69,14 +70,18 @@ class _Q(nn.Module):
 class _Quantile(nn.Module):
     """CODAC's QuantileMlp shape: base layer, cosine tau embedding, product, remaining layers to ``out`` values."""
 
-    def __init__(self, in_dim: int, out: int, hidden: tuple[int, ...]):
+    def __init__(self, in_dim: int, out: int, hidden: tuple[int, ...], layer_norm: bool = True):
         super().__init__()
         h = hidden[0]
-        self.base = nn.Sequential(nn.Linear(in_dim, h), nn.LayerNorm(h), nn.ReLU())
-        self.tau = nn.Sequential(nn.Linear(64, h), nn.LayerNorm(h), nn.ReLU())
+
+        def norm(width):
+            return [nn.LayerNorm(width)] if layer_norm else []
+
+        self.base = nn.Sequential(nn.Linear(in_dim, h), *norm(h), nn.ReLU())
+        self.tau = nn.Sequential(nn.Linear(64, h), *norm(h), nn.ReLU())
         layers = []
         for a, b in zip(hidden[:-1], hidden[1:], strict=True):
-            layers += [nn.Linear(a, b), nn.LayerNorm(b), nn.ReLU()]
+            layers += [nn.Linear(a, b), *norm(b), nn.ReLU()]
         self.head = nn.Sequential(*layers, nn.Linear(hidden[-1], out))
         self.register_buffer("freqs", math.pi * torch.arange(64.0))
 
@@ -155,7 +160,7 @@ class CorlStyleCQL(_Base):
 class CorlStyleCODAC(_Base):
     def __init__(self, s: Shapes):
         self.s = s
-        super().__init__([_Quantile(s.obs + s.act, 1, s.hidden) for _ in range(2)], _Actor(s))
+        super().__init__([_Quantile(s.obs + s.act, 1, s.hidden, s.layer_norm) for _ in range(2)], _Actor(s))
 
     def _z(self, critic, obs, actions, taus):
         return critic(torch.cat([obs, actions], -1), taus).squeeze(-1)
@@ -208,7 +213,7 @@ class CorlStyleDiscreteCQL(_Base):
 class CorlStyleDiscreteCODAC(_Base):
     def __init__(self, s: Shapes):
         self.s = s
-        super().__init__([_Quantile(s.obs, s.n_actions, s.hidden) for _ in range(2)])
+        super().__init__([_Quantile(s.obs, s.n_actions, s.hidden, s.layer_norm) for _ in range(2)])
 
     def update(self, b):
         s = self.s

@@ -1,8 +1,9 @@
 """Updates per second of our CQL, CODAC and their discrete variants, eager and compiled, against a CORL-style loop.
 
-Shapes (``--shape``): ``quick`` is the quick preset (batch 128, 2x128 networks, 16 quantile fractions) at PointMaze's
-dimensions (obs 4, act 2) and Gridworld's (63 one-hot cells, 4 actions); ``paper`` is Appendix B's (batch 256, 3x256,
-32 fractions) at obs 17, act 6 (continuous) and 63 / 4 (discrete). Twin critics, 10 sampled actions per state and
+Shapes (``--shape``): ``quick`` is the quick preset (batch 128, 2x128 networks, 16 quantile fractions, quantile
+critics without LayerNorm, ours and the peer's alike) at PointMaze's dimensions (obs 4, act 2) and Gridworld's (63
+one-hot cells, 4 actions); ``paper`` is Appendix B's (batch 256, 3x256, 32 fractions, LayerNorm) at obs 17, act 6
+(continuous) and 63 / 4 (discrete). Twin critics, 10 sampled actions per state and
 source (uniform, policy at s, policy at s'), one torch thread. Our CODAC runs the static-CVaR objective (the
 threshold-augmented critic of D-RLHF); the peer's is risk-neutral (no threshold input, otherwise the same work).
 
@@ -40,7 +41,7 @@ from drlhf_algos.offline import CODACConfig, CQLConfig, FixedRewards, OfflineDat
 from drlhf_algos.offline.data import TransitionBatch
 
 SHAPES = {
-    "quick": dict(obs=4, act=2, n_actions=4, batch=128, hidden=(128, 128), k=10, n_tau=16),
+    "quick": dict(obs=4, act=2, n_actions=4, batch=128, hidden=(128, 128), k=10, n_tau=16, layer_norm=False),
     "paper": dict(obs=17, act=6, n_actions=4, batch=256, hidden=(256, 256, 256), k=10, n_tau=32),
 }
 DISCRETE_OBS = 63
@@ -178,7 +179,12 @@ def _contenders(name: str, s: Shapes, rng, bf16: bool, population: int) -> tuple
     shape = dict(hidden=s.hidden, n_sampled_actions=s.k)
     if name.endswith("codac"):
         config = CODACConfig(
-            **shape, n_quantiles=s.n_tau, n_target_quantiles=s.n_tau, objective="static_cvar", threshold_range=(-5, 5)
+            **shape,
+            n_quantiles=s.n_tau,
+            n_target_quantiles=s.n_tau,
+            layer_norm=s.layer_norm,
+            objective="static_cvar",
+            threshold_range=(-5, 5),
         )
     else:
         config = CQLConfig(**shape)
