@@ -226,11 +226,15 @@ def run_check(
     n_updates: int | None = None,
     episodes: int = 20,
     switch_ratio: float = SWITCH_RATIO,
+    offline_changes: dict | None = None,
 ) -> list[CheckRow]:
-    """Fit D-RLHF's reward model (``preset``), then for each ratio train static-CVaR CODAC (D-RLHF's offline config)
-    on its normalised mean with the hand-set std and evaluate it ``episodes`` times on ``env_factory()``."""
+    """Fit D-RLHF's reward model (``preset``), then for each ratio train static-CVaR CODAC (D-RLHF's offline config,
+    with ``offline_changes`` to its fields, e.g. ``{"layer_norm": True}``) on its normalised mean with the hand-set
+    std and evaluate it ``episodes`` times on ``env_factory()``."""
     setup = CheckSetup.fit(data, seed, preset, switch_ratio)
     config = setup.config
+    if offline_changes:
+        config = dataclasses.replace(config, offline=dataclasses.replace(config.offline, **offline_changes))
     dataset = OfflineDataset(
         data.observations, data.actions, data.next_observations(), data.terminations, data.truncations
     )

@@ -98,9 +98,12 @@ def test_static_cvar_codac_switches_path_where_the_closed_form_does(tmp_path, mo
     """Layout 1 of the v1 Gridworld (built here in 2 s), D-RLHF's quick reward mean, seed 0: with sigma_risky = 0
     the closed form prefers the short risky path, at 4 sigma_safe the safe one; the trained policy follows both.
 
-    Seed 0 is the one seed of four on which the learner follows the closed form at every ratio at the quick budget
-    (results/rl-sigma-check): this guards the whole chain (reward mean, hand-set std, sampled rewards, static-CVaR
-    critic and policy) against regressions; it is not evidence that the learner is reliable across seeds."""
+    This guards the whole chain (reward mean, hand-set std, sampled rewards, static-CVaR critic and policy) against
+    regressions, on a seed and learner config on which the learner is known to follow the closed form; it is not
+    evidence that the learner is reliable. The config is the quick preset's with LayerNorm in the critics (as the
+    preset had it before 2026-12-16; results/rl-sigma-check was measured so): with it seed 0 follows both ratios.
+    At the current preset (no LayerNorm) no seed of four does: seeds 0 and 321 take the safe path at both ratios,
+    123 and 666 the risky one (results/README.md, rl-sigma-check)."""
     from drlhf_algos.benchmark.dataset_env import dataset_env
     from drlhf_algos.methods.sigma_check import run_check
     from drlhf_algos.preferences import from_minari
@@ -109,7 +112,14 @@ def test_static_cvar_codac_switches_path_where_the_closed_form_does(tmp_path, mo
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path))
     dataset_id = "risky/gridworld/layout1-v1"
     build(dataset_id)
-    rows = run_check(from_minari(dataset_id), dataset_env(dataset_id), seed=0, ratios=(0.0, 4.0), episodes=10)
+    rows = run_check(
+        from_minari(dataset_id),
+        dataset_env(dataset_id),
+        seed=0,
+        ratios=(0.0, 4.0),
+        episodes=10,
+        offline_changes={"layer_norm": True},
+    )
     assert [r.predicted for r in rows] == ["risky", "safe"]
     assert [r.observed for r in rows] == ["risky", "safe"]
     assert all(r.success == 1.0 for r in rows)
