@@ -55,8 +55,7 @@ def _min_after_mean(self, ctx_now, actions, threshold):
 
 def _unclamped_augment(self, x, threshold):
     """``ThresholdScaler.augment`` without the clamp to [-1, 1]: far outside the range the networks extrapolate."""
-    low, high = self.bounds[..., :1], self.bounds[..., 1:]
-    return torch.cat([x, (2 * (threshold - low) / (high - low) - 1).unsqueeze(-1)], dim=-1)
+    return torch.cat([x, self.normalised(threshold).unsqueeze(-1)], dim=-1)
 
 
 class _TargetActor:

@@ -76,8 +76,8 @@ def rollouts(policy, make_env, episodes: int, seed: int, deterministic: bool = T
     def on_step(episode, obs, info):
         last[episode] = np.asarray(obs, dtype=float)[:2]
         if scaler is not None and policy.threshold is not None:  # None before an episode's first action
-            q = float(policy.threshold[0])
-            scaled.setdefault(episode, []).append(2 * (q - scaler.low) / (scaler.high - scaler.low) - 1)
+            q = torch.as_tensor(policy.threshold[:1], dtype=torch.float64, device=scaler.bounds.device)
+            scaled.setdefault(episode, []).append(float(scaler.normalised(q)))
 
     result = evaluate(policy, make_env, n_episodes=episodes, seed=seed, deterministic=deterministic, on_step=on_step)
     failed = [last[i] for i, success in enumerate(result.episode_successes) if not success]

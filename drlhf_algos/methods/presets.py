@@ -81,11 +81,9 @@ DISTRIBUTIONAL = {
 CQL = {"paper": CQLConfig(), "quick": CQLConfig(hidden=(128, 128), actor_lr=1e-4)}
 CODAC = {
     "paper": CODACConfig(lagrange=True),
-    # quick: CQL's critic (no LayerNorm) and CQL's entropy (alpha tuned, not backed up), with quantiles. With
-    # CODAC's LayerNorm and backed-up fixed alpha 0.2, the CODAC Oracle reached the goal in 0.2-0.6 of Swimmer's
-    # episodes after 2000 updates against CQL's 0.93-1.00; with both changed, 0.6-1.0 (mean 0.83); either change
-    # alone did not help (results/README.md, Swimmer). Gridworld and PointMaze success did not change, and the
-    # updates are 1.4-2x faster without LayerNorm. ``paper`` keeps CODAC's defaults.
+    # quick: CQL's critic (no LayerNorm) and CQL's entropy (alpha tuned, not backed up), with quantiles; with
+    # CODAC's own settings its Oracle fails RiskySwimmer-v0 at this budget (CODACConfig.layer_norm). ``paper``
+    # keeps CODAC's defaults.
     "quick": CODACConfig(
         hidden=(128, 128),
         n_quantiles=16,

@@ -88,12 +88,15 @@ class ThresholdScaler(torch.nn.Module):
     def grid(self, n: int) -> torch.Tensor:
         return torch.linspace(self.low, self.high, n, device=self.bounds.device)
 
+    def normalised(self, threshold: torch.Tensor) -> torch.Tensor:
+        """Thresholds ((B,), or (S, B)) mapped linearly so that the range is [-1, 1]; not clamped."""
+        low, high = self.bounds[..., :1], self.bounds[..., 1:]
+        return 2 * (threshold - low) / (high - low) - 1
+
     def augment(self, x: torch.Tensor, threshold: torch.Tensor) -> torch.Tensor:
         """Append the scaled threshold ((B,), or (S, B)), clamped to [-1, 1], to x ((B, d), or (S, B, d)) ->
         ([S,] B, d + 1)."""
-        low, high = self.bounds[..., :1], self.bounds[..., 1:]
-        scaled = (2 * (threshold - low) / (high - low) - 1).clamp(-1.0, 1.0)
-        return torch.cat([x, scaled.unsqueeze(-1)], dim=-1)
+        return torch.cat([x, self.normalised(threshold).clamp(-1.0, 1.0).unsqueeze(-1)], dim=-1)
 
 
 def tie_broken_score(quantiles: torch.Tensor, threshold: torch.Tensor) -> torch.Tensor:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -11,7 +12,7 @@ from drlhf_algos.benchmark import RunSpec, resolve_method, run_sweep
 from drlhf_algos.benchmark.registry import PAPER_METHODS
 from drlhf_algos.cli import main
 from drlhf_algos.methods import PaperMethod, method_config
-from drlhf_algos.offline import load_policy
+from drlhf_algos.offline import CODACConfig, CQLConfig, load_policy
 
 DATASET = "risky/gridworld-layout1-tiny-v0"
 
@@ -45,10 +46,6 @@ def test_every_registered_paper_method_has_a_config_per_preset():
 def test_quick_codac_is_quicks_cql_plus_quantiles_and_paper_keeps_codacs_defaults():
     """The quick preset gives CODAC CQL's critic and entropy treatment (the Swimmer finding in presets.py); the
     paper preset keeps CODAC's LayerNorm and backed-up fixed temperature. A field added to CQLConfig is covered."""
-    import dataclasses
-
-    from drlhf_algos.offline import CODACConfig, CQLConfig
-
     cql, codac = method_config("RLHF", "quick").offline, method_config("D-RLHF", "quick").offline
     shared = [f.name for f in dataclasses.fields(CQLConfig)]
     assert {name: getattr(codac, name) for name in shared} == {name: getattr(cql, name) for name in shared}
