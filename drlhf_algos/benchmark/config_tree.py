@@ -8,6 +8,7 @@ keys and stored in ``result.json``.
 
 from __future__ import annotations
 
+import ast
 import dataclasses
 import difflib
 import json
@@ -18,7 +19,9 @@ __all__ = ["apply_overrides", "leaf_paths", "parse_overrides", "to_plain"]
 
 
 def parse_overrides(items: Iterable[str]) -> dict[str, Any]:
-    """``path=value`` pairs; values are parsed as JSON where they parse (numbers, booleans, lists), else strings."""
+    """``path=value`` pairs. A value is parsed as JSON (``1e-3``, ``true``, ``null``, ``[1, 2]``) or else as a
+    Python literal, the form ``drlhf methods --config`` prints (``False``, ``None``, ``(128, 128)``, ``'cost'``),
+    so its lines can be pasted back; anything else is a plain string (``cvar``)."""
     pairs = {}
     for item in items:
         name, sep, raw = item.partition("=")
@@ -27,7 +30,10 @@ def parse_overrides(items: Iterable[str]) -> dict[str, Any]:
         try:
             pairs[name] = json.loads(raw)
         except json.JSONDecodeError:
-            pairs[name] = raw
+            try:
+                pairs[name] = ast.literal_eval(raw)
+            except (ValueError, SyntaxError, TypeError, MemoryError, RecursionError):
+                pairs[name] = raw
     return pairs
 
 

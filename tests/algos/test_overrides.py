@@ -105,3 +105,24 @@ def test_the_readme_override_example_is_valid_for_its_methods():
     for method in args.methods:
         _, config, _ = resolve_config(method, args.preset, parse_overrides(args.override))
         assert config.train.n_updates == 5000 and config.offline.cvar_alpha == 0.2
+
+
+@pytest.mark.parametrize("method", ["D-RLHF", "E-RLHF", "Oracle"])
+def test_every_line_that_methods_config_prints_can_be_passed_back_as_an_override(method, capsys):
+    """`drlhf methods --config` prints Python reprs (False, None, (128, 128), 'cost'); pasted back as overrides they
+    must give the same config (before, `sample_rewards=False` and `entropy_alpha=None` were refused)."""
+    from drlhf_algos.benchmark.execute import resolve_config
+
+    assert main(["methods", "--config", method]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    _, config, _ = resolve_config(method, "quick", {})
+    assert len(lines) == len(leaf_paths(config))
+    assert resolve_config(method, "quick", parse_overrides(lines))[1] == config
+    flipped = resolve_config(method, "quick", parse_overrides(["sample_rewards=False", "offline.hidden=(64, 64)"]))[1]
+    assert flipped.sample_rewards is False and flipped.offline.hidden == (64, 64)
+    assert parse_overrides(["offline.entropy_alpha=None", "x='cost'", "y=cost", "z=1e-3"]) == {
+        "offline.entropy_alpha": None,
+        "x": "cost",
+        "y": "cost",
+        "z": 0.001,
+    }
