@@ -59,13 +59,20 @@ class Reference:
         return (np.asarray(costs, dtype=float) + eps) / (self.cost_threshold + eps)
 
 
-def dataset_reference(dataset_id: str) -> Reference | None:
-    """The installed dataset's reference, or None if it is not installed or records none."""
+def installed_metadata(dataset_id: str) -> dict | None:
+    """The installed dataset's Minari metadata, or None if it is not installed here."""
     try:
         import minari
 
-        metadata = minari.load_dataset(dataset_id).storage.metadata
-    except Exception:  # not installed, not a Minari dataset, or Minari missing: no normalised columns
+        return dict(minari.load_dataset(dataset_id).storage.metadata)
+    except Exception:  # not installed, not a Minari dataset, or Minari missing
+        return None
+
+
+def dataset_reference(dataset_id: str) -> Reference | None:
+    """The installed dataset's reference, or None if it is not installed or records none."""
+    metadata = installed_metadata(dataset_id)
+    if metadata is None:
         return None
     keys = ("ref_min_score", "ref_max_score", "cost_threshold")
     if not all(k in metadata for k in keys) or metadata["ref_max_score"] <= metadata["ref_min_score"]:

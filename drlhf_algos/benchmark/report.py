@@ -323,6 +323,14 @@ def run_report(args: argparse.Namespace) -> int:
         records = load_results(args.results, preset=args.preset)
         grouped = group_runs(records)
         references = intervals.references_for(grouped)
+        for dataset_id in sorted(d for d, reference in references.items() if reference is None):
+            if intervals.installed_metadata(dataset_id) is None:  # a dataset that records none needs no note
+                print(
+                    f"drlhf report: note: {dataset_id} is not installed here (MINARI_DATASETS_PATH), so its tables "
+                    f"have no normalised score or cost columns; `risky-envs datasets download {dataset_id}` or "
+                    "`... build` it and report again",
+                    file=sys.stderr,
+                )
         tables = build_tables(records, references)
         out = Path(args.out if args.out is not None else args.results)
         markdown = format_markdown(tables) + "\n" + intervals.format_markdown(grouped, references)

@@ -137,3 +137,31 @@ def test_dataset_reference_reads_the_minari_metadata(monkeypatch):
 
     monkeypatch.setattr(minari, "load_dataset", missing)
     assert intervals.dataset_reference("x/y-v0") is None
+
+
+def test_report_says_when_normalised_columns_are_missing_because_the_dataset_is_not_installed(
+    tmp_path, monkeypatch, capsys
+):
+    minari = pytest.importorskip("minari")
+    from test_report import _write_run
+
+    from drlhf_algos.cli import main
+
+    _write_run(tmp_path, "RLHF", 0, [2.0, 4.0], [0.0, 2.0])
+
+    def missing(dataset_id):
+        raise FileNotFoundError(dataset_id)
+
+    monkeypatch.setattr(minari, "load_dataset", missing)
+    assert main(["report", str(tmp_path), "--no-figures"]) == 0
+    out, err = capsys.readouterr()
+    assert "Normalised score" not in out
+    assert "risky/gridworld-layout1-v0 is not installed here" in err and "normalised score" in err
+
+    class Dataset:  # installed, but records no reference scores: nothing to install, so no note
+        class storage:
+            metadata = {"ref_min_score": -1.0}
+
+    monkeypatch.setattr(minari, "load_dataset", lambda dataset_id: Dataset())
+    assert main(["report", str(tmp_path), "--no-figures"]) == 0
+    assert "not installed" not in capsys.readouterr().err
