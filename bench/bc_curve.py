@@ -10,7 +10,9 @@ Gaussian fitted to both averages them.
         --updates 4000 --every 1000 --episodes 20 --seed 0 [--episode-fraction 0.5]
 
 ``--episode-fraction f`` fits on a random f of the dataset's episodes (whole episodes, drawn with ``--seed``): the
-curve's trend over f says whether more data of the same kind would help.
+curve's trend over f says whether more data of the same kind would help. ``--obs-columns N`` keeps only the first N
+observation entries (RiskyAnt: 29 drops the contact forces) and ``--standardise`` scales each entry to zero mean
+and unit std over the dataset, as CORL's BC does; the evaluated policy sees its observations the same way.
 """
 
 from __future__ import annotations
@@ -47,6 +49,18 @@ def episode_subset(dataset: OfflineDataset, fraction: float, rng: np.random.Gene
     )
 
 
+class _InputsAsFitted(ActorPolicy):
+    """The actor's policy on observations cut to their first ``columns`` entries and standardised as in the fit."""
+
+    def __init__(self, actor, columns: int, mean: np.ndarray, std: np.ndarray):
+        super().__init__(actor)
+        self._columns, self._mean, self._std = columns, mean, std
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):
+        obs = (np.asarray(observation, dtype=np.float32)[..., : self._columns] - self._mean) / self._std
+        return super().predict(obs, state, episode_start, deterministic)
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--dataset", default="risky/pointmaze/layout1-v1")
@@ -57,6 +71,8 @@ def main():
     parser.add_argument("--lr", type=float, default=None, help="actor learning rate; default: the quick CQL actor's")
     parser.add_argument("--hidden", type=int, nargs="+", default=None, help="hidden widths; default: the quick actor's")
     parser.add_argument("--episode-fraction", type=float, default=1.0, help="fit on this share of the episodes")
+    parser.add_argument("--obs-columns", type=int, default=None, help="use the first N observation entries only")
+    parser.add_argument("--standardise", action="store_true", help="zero-mean, unit-std observations (CORL's BC)")
     args = parser.parse_args()
     if not 0 < args.episode_fraction <= 1:
         parser.error(f"--episode-fraction must be in (0, 1], got {args.episode_fraction:g}")
@@ -66,6 +82,9 @@ def main():
     data, make_env, dataset, bounds = offline_setup(args.dataset)
     if dataset.discrete:
         parser.error(f"{args.dataset} has discrete actions; behaviour cloning here is for continuous ones")
+    columns = dataset.obs_dim if args.obs_columns is None else args.obs_columns
+    if not 1 <= columns <= dataset.obs_dim:
+        parser.error(f"--obs-columns must be in [1, {dataset.obs_dim}], got {columns}")
     config, batch_size = CQL["quick"], TRAIN["quick"].batch_size
     hidden, lr = tuple(args.hidden or config.hidden), args.lr if args.lr is not None else config.actor_lr
     low, high = np.asarray(bounds["action_low"]), np.asarray(bounds["action_high"])
@@ -73,14 +92,18 @@ def main():
     rng = np.random.default_rng(args.seed)
     if args.episode_fraction < 1:
         dataset = episode_subset(dataset, args.episode_fraction, rng)
-    actor = TanhGaussianActor(dataset.obs_dim, dataset.action_dim, hidden, list(low), list(high))
+    observations = dataset.observations[:, :columns].astype(np.float32)
+    mean = observations.mean(0) if args.standardise else np.zeros(columns, np.float32)
+    std = observations.std(0) + 1e-3 if args.standardise else np.ones(columns, np.float32)
+    observations = torch.from_numpy((observations - mean) / std)
+    actor = TanhGaussianActor(columns, dataset.action_dim, hidden, list(low), list(high))
     optimizer = adam(actor.parameters(), lr)
-    observations = torch.from_numpy(dataset.observations)
     margin = _INSIDE * (high - low) / 2
     actions = torch.from_numpy(np.clip(dataset.actions, low + margin, high - margin).astype(np.float32))
     print(
         f"{args.dataset}: behaviour cloning on {dataset.episode_ends.sum()} episodes ({len(dataset.actions)} "
-        f"transitions), hidden {hidden}, lr {lr:g}, batch {batch_size}"
+        f"transitions), observation entries 0..{columns - 1}{', standardised' if args.standardise else ''}, hidden "
+        f"{hidden}, lr {lr:g}, batch {batch_size}"
     )
     clock = time.perf_counter()
     for step in range(1, args.updates + 1):
@@ -91,7 +114,7 @@ def main():
         loss.backward()
         optimizer.step()
         if step % args.every == 0:
-            result = rollouts(ActorPolicy(actor), make_env, args.episodes, seed=10_000)
+            result = rollouts(_InputsAsFitted(actor, columns, mean, std), make_env, args.episodes, seed=10_000)
             actor.train()
             print(
                 f"update {step:6d}: nll {loss.item():+.2f}  success {result['success']:.2f}  return "

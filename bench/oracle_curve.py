@@ -8,13 +8,15 @@ measurement that sizes the quick budget.
     MINARI_DATASETS_PATH=... PYTHONPATH=. python bench/oracle_curve.py --dataset risky/pointmaze-layout1-v0 \\
         --learner codac --objective static_cvar --updates 4000 --every 500 [--entropy-alpha auto] [--compile] \\
         [--entropy-backup off] [--normalise cost] [--sampled] [--losses] [--set kappa=10] [--min-after-mean] \\
-        [--target-actor] [--reward-scale 100] [--unclamped-threshold]
+        [--target-actor] [--reward-scale 100] [--unclamped-threshold] [--standardise-observations]
 
 ``--sampled`` also evaluates the policy with sampled actions (the actor's tanh-Gaussian) at every point: where the
 deterministic (mean-action) policy's success swings between points and the sampled one's does not, the mean action
 stalls on a wall that the sampled actions get past. For a static-CVaR policy each point also says where its
 threshold q went relative to the range the networks were trained on; ``--unclamped-threshold`` shows the networks
-q without the library's clamp to that range, as the library did before it.
+q without the library's clamp to that range, as the library did before it. ``--standardise-observations`` trains on
+observations scaled to zero mean and unit std over the dataset, as CORL's learners do by default (the library's
+learners take them as they are), and the evaluated policy sees them scaled the same way.
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ import copy
 import dataclasses
 import time
 
+import numpy as np
 import torch
 from reward_normalisation import config_overrides, offline_setup, rollouts
 
@@ -39,6 +42,7 @@ from drlhf_algos.offline import (
     static_cvar,
     train,
 )
+from drlhf_algos.offline.data import OfflineDataset
 from drlhf_algos.offline.networks import soft_update_
 from drlhf_algos.offline.normalise import NORMALISATIONS
 
@@ -56,6 +60,34 @@ def _min_after_mean(self, ctx_now, actions, threshold):
 def _unclamped_augment(self, x, threshold):
     """``ThresholdScaler.augment`` without the clamp to [-1, 1]: far outside the range the networks extrapolate."""
     return torch.cat([x, self.normalised(threshold).unsqueeze(-1)], dim=-1)
+
+
+class _StandardisedInputs:
+    """A policy that sees each observation as ``(obs - mean) / std``; everything else is the wrapped policy's."""
+
+    def __init__(self, policy, mean: np.ndarray, std: np.ndarray):
+        self._policy, self._mean, self._std = policy, mean, std
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):
+        obs = ((np.asarray(observation, dtype=np.float64) - self._mean) / self._std).astype(np.float32)
+        return self._policy.predict(obs, state, episode_start, deterministic)
+
+    def __getattr__(self, name):
+        return getattr(self._policy, name)
+
+
+def _standardised(dataset: OfflineDataset) -> tuple[OfflineDataset, np.ndarray, np.ndarray]:
+    """``dataset`` with its observations standardised over the dataset, and the mean and std used."""
+    mean, std = dataset.observations.mean(0), dataset.observations.std(0) + 1e-3  # CORL's eps
+
+    def scaled(obs):
+        return ((obs - mean) / std).astype(np.float32)
+
+    truncations = dataset.episode_ends & ~dataset.terminals
+    out = OfflineDataset(
+        scaled(dataset.observations), dataset.actions, scaled(dataset.next_observations), dataset.terminals, truncations
+    )
+    return out, mean, std
 
 
 class _TargetActor:
@@ -121,6 +153,11 @@ def main():
         help="static CVaR: the networks see q scaled but not clamped to its range (the library before the clamp)",
     )
     parser.add_argument(
+        "--standardise-observations",
+        action="store_true",
+        help="observations scaled to zero mean, unit std over the dataset, for training and acting (CORL's default)",
+    )
+    parser.add_argument(
         "--target-actor",
         action="store_true",
         help="the TD target's s' action from a Polyak-averaged actor, as CODAC's reference code (see _TargetActor)",
@@ -146,6 +183,10 @@ def main():
         static_cvar.ThresholdScaler.augment = _unclamped_augment  # this process only, likewise
     torch.set_num_threads(1)
     data, make_env, dataset, bounds = offline_setup(args.dataset)
+    if args.standardise_observations:
+        if dataset.discrete:
+            parser.error("--standardise-observations is for continuous datasets (Gridworld's are one-hot)")
+        dataset, obs_mean, obs_std = _standardised(dataset)
     rewards, normaliser = normalise_rewards(FixedRewards(data.privileged.rewards), args.normalise)
     if args.reward_scale != 1:
         rewards = FixedRewards(rewards.expected / args.reward_scale)
@@ -166,6 +207,7 @@ def main():
         f"{normaliser.offset:.3g}, scale {normaliser.scale:.3g}; divided by {args.reward_scale:g}): {args.learner} "
         f"{changes}, "
         f"batch {schedule.batch_size}, seed {args.seed}"
+        f"{', observations standardised' if args.standardise_observations else ''}"
     )
     clock, last = time.perf_counter(), {}
 
@@ -174,6 +216,8 @@ def main():
         if step % args.every == 0:
             rng = torch.get_rng_state()  # evaluation must not shift training's random stream
             policy = learned_policy(learner)
+            if args.standardise_observations:
+                policy = _StandardisedInputs(policy, obs_mean, obs_std)
             result = rollouts(policy, make_env, args.episodes, seed=10_000)
             sampled = ""
             if args.sampled:
