@@ -14,9 +14,11 @@ measurement that sizes the quick budget.
 deterministic (mean-action) policy's success swings between points and the sampled one's does not, the mean action
 stalls on a wall that the sampled actions get past. For a static-CVaR policy each point also says where its
 threshold q went relative to the range the networks were trained on; ``--unclamped-threshold`` shows the networks
-q without the library's clamp to that range, as the library did before it. ``--standardise-observations`` trains on
-observations scaled to zero mean and unit std over the dataset, as CORL's learners do by default (the library's
-learners take them as they are), and the evaluated policy sees them scaled the same way.
+q without the library's clamp to that range, as the library did before it; with ``--normalise`` or
+``--reward-scale`` its threshold moves by the env's rewards mapped the same way as the training rewards.
+``--standardise-observations`` trains on observations scaled to zero mean and unit std over the dataset, as CORL's
+learners do by default (the library's learners take them as they are), and the evaluated policy sees them scaled
+the same way.
 """
 
 from __future__ import annotations
@@ -88,6 +90,20 @@ def _standardised(dataset: OfflineDataset) -> tuple[OfflineDataset, np.ndarray, 
         scaled(dataset.observations), dataset.actions, scaled(dataset.next_observations), dataset.terminals, truncations
     )
     return out, mean, std
+
+
+class _RewardsAsTrained:
+    """A static-CVaR policy whose threshold moves by each env reward mapped as the training rewards were
+    (``map_reward``), not by the raw env reward; everything else is the wrapped policy's."""
+
+    def __init__(self, policy, map_reward):
+        self._policy, self._map_reward = policy, map_reward
+
+    def observe_reward(self, reward, env_index=None):
+        self._policy.observe_reward(self._map_reward(np.asarray(reward, dtype=np.float64)), env_index)
+
+    def __getattr__(self, name):
+        return getattr(self._policy, name)
 
 
 class _TargetActor:
@@ -165,12 +181,6 @@ def main():
     args = parser.parse_args()
     if args.reward_scale <= 0:
         parser.error(f"--reward-scale: expected a positive number, got {args.reward_scale:g}")
-    if (
-        (args.normalise != "none" or args.reward_scale != 1)
-        and args.learner == "codac"
-        and args.objective == "static_cvar"
-    ):
-        parser.error("--normalise or --reward-scale with static CVaR: the policy's threshold would move by raw rewards")
     if args.min_after_mean:
         if (args.learner, args.objective) != ("codac", "expectation"):
             parser.error("--min-after-mean is for --learner codac --objective expectation")
@@ -218,6 +228,8 @@ def main():
             policy = learned_policy(learner)
             if args.standardise_observations:
                 policy = _StandardisedInputs(policy, obs_mean, obs_std)
+            if hasattr(policy, "observe_reward") and (args.normalise != "none" or args.reward_scale != 1):
+                policy = _RewardsAsTrained(policy, lambda r: normaliser(r) / args.reward_scale)
             result = rollouts(policy, make_env, args.episodes, seed=10_000)
             sampled = ""
             if args.sampled:
