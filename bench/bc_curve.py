@@ -22,7 +22,7 @@ import time
 
 import numpy as np
 import torch
-from reward_normalisation import offline_setup, rollouts
+from reward_normalisation import ObservationTransform, TransformedInputs, offline_setup, rebuilt, rollouts
 
 import risky_envs  # noqa: F401  (registers the envs)
 from drlhf_algos.methods.presets import CQL, TRAIN
@@ -39,26 +39,7 @@ def episode_subset(dataset: OfflineDataset, fraction: float, rng: np.random.Gene
     episode = np.concatenate([[0], np.cumsum(dataset.episode_ends)[:-1]])  # episode index of each transition
     n_episodes = int(dataset.episode_ends.sum())
     keep = rng.choice(n_episodes, size=max(1, round(fraction * n_episodes)), replace=False)
-    rows = np.isin(episode, keep)
-    return OfflineDataset(
-        dataset.observations[rows],
-        dataset.actions[rows],
-        dataset.next_observations[rows],
-        dataset.terminals[rows],
-        dataset.episode_ends[rows] & ~dataset.terminals[rows],
-    )
-
-
-class _InputsAsFitted(ActorPolicy):
-    """The actor's policy on observations cut to their first ``columns`` entries and standardised as in the fit."""
-
-    def __init__(self, actor, columns: int, mean: np.ndarray, std: np.ndarray):
-        super().__init__(actor)
-        self._columns, self._mean, self._std = columns, mean, std
-
-    def predict(self, observation, state=None, episode_start=None, deterministic=True):
-        obs = (np.asarray(observation, dtype=np.float32)[..., : self._columns] - self._mean) / self._std
-        return super().predict(obs, state, episode_start, deterministic)
+    return rebuilt(dataset, np.isin(episode, keep))
 
 
 def main():
@@ -92,10 +73,8 @@ def main():
     rng = np.random.default_rng(args.seed)
     if args.episode_fraction < 1:
         dataset = episode_subset(dataset, args.episode_fraction, rng)
-    observations = dataset.observations[:, :columns].astype(np.float32)
-    mean = observations.mean(0) if args.standardise else np.zeros(columns, np.float32)
-    std = observations.std(0) + 1e-3 if args.standardise else np.ones(columns, np.float32)
-    observations = torch.from_numpy((observations - mean) / std)
+    transform = ObservationTransform(dataset, columns, args.standardise)
+    observations = torch.from_numpy(transform(dataset.observations))
     actor = TanhGaussianActor(columns, dataset.action_dim, hidden, list(low), list(high))
     optimizer = adam(actor.parameters(), lr)
     margin = _INSIDE * (high - low) / 2
@@ -114,7 +93,7 @@ def main():
         loss.backward()
         optimizer.step()
         if step % args.every == 0:
-            result = rollouts(_InputsAsFitted(actor, columns, mean, std), make_env, args.episodes, seed=10_000)
+            result = rollouts(TransformedInputs(ActorPolicy(actor), transform), make_env, args.episodes, seed=10_000)
             actor.train()
             print(
                 f"update {step:6d}: nll {loss.item():+.2f}  success {result['success']:.2f}  return "

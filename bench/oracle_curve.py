@@ -30,7 +30,14 @@ import time
 
 import numpy as np
 import torch
-from reward_normalisation import config_overrides, offline_setup, rollouts
+from reward_normalisation import (
+    ObservationTransform,
+    TransformedInputs,
+    config_overrides,
+    offline_setup,
+    rebuilt,
+    rollouts,
+)
 
 import risky_envs  # noqa: F401  (registers the envs)
 from drlhf_algos.methods.presets import CODAC, CQL, TRAIN
@@ -44,7 +51,6 @@ from drlhf_algos.offline import (
     static_cvar,
     train,
 )
-from drlhf_algos.offline.data import OfflineDataset
 from drlhf_algos.offline.networks import soft_update_
 from drlhf_algos.offline.normalise import NORMALISATIONS
 
@@ -62,34 +68,6 @@ def _min_after_mean(self, ctx_now, actions, threshold):
 def _unclamped_augment(self, x, threshold):
     """``ThresholdScaler.augment`` without the clamp to [-1, 1]: far outside the range the networks extrapolate."""
     return torch.cat([x, self.normalised(threshold).unsqueeze(-1)], dim=-1)
-
-
-class _StandardisedInputs:
-    """A policy that sees each observation as ``(obs - mean) / std``; everything else is the wrapped policy's."""
-
-    def __init__(self, policy, mean: np.ndarray, std: np.ndarray):
-        self._policy, self._mean, self._std = policy, mean, std
-
-    def predict(self, observation, state=None, episode_start=None, deterministic=True):
-        obs = ((np.asarray(observation, dtype=np.float64) - self._mean) / self._std).astype(np.float32)
-        return self._policy.predict(obs, state, episode_start, deterministic)
-
-    def __getattr__(self, name):
-        return getattr(self._policy, name)
-
-
-def _standardised(dataset: OfflineDataset) -> tuple[OfflineDataset, np.ndarray, np.ndarray]:
-    """``dataset`` with its observations standardised over the dataset, and the mean and std used."""
-    mean, std = dataset.observations.mean(0), dataset.observations.std(0) + 1e-3  # CORL's eps
-
-    def scaled(obs):
-        return ((obs - mean) / std).astype(np.float32)
-
-    truncations = dataset.episode_ends & ~dataset.terminals
-    out = OfflineDataset(
-        scaled(dataset.observations), dataset.actions, scaled(dataset.next_observations), dataset.terminals, truncations
-    )
-    return out, mean, std
 
 
 class _RewardsAsTrained:
@@ -196,7 +174,8 @@ def main():
     if args.standardise_observations:
         if dataset.discrete:
             parser.error("--standardise-observations is for continuous datasets (Gridworld's are one-hot)")
-        dataset, obs_mean, obs_std = _standardised(dataset)
+        transform = ObservationTransform(dataset)
+        dataset = rebuilt(dataset, observe=transform)
     rewards, normaliser = normalise_rewards(FixedRewards(data.privileged.rewards), args.normalise)
     if args.reward_scale != 1:
         rewards = FixedRewards(rewards.expected / args.reward_scale)
@@ -227,7 +206,7 @@ def main():
             rng = torch.get_rng_state()  # evaluation must not shift training's random stream
             policy = learned_policy(learner)
             if args.standardise_observations:
-                policy = _StandardisedInputs(policy, obs_mean, obs_std)
+                policy = TransformedInputs(policy, transform)
             if hasattr(policy, "observe_reward") and (args.normalise != "none" or args.reward_scale != 1):
                 policy = _RewardsAsTrained(policy, lambda r: normaliser(r) / args.reward_scale)
             result = rollouts(policy, make_env, args.episodes, seed=10_000)

@@ -50,6 +50,45 @@ def offline_setup(dataset_id: str):
     return data, make_env, dataset, bounds
 
 
+def rebuilt(dataset: OfflineDataset, rows=slice(None), observe=None) -> OfflineDataset:
+    """``dataset``'s transitions at ``rows`` (whole episodes), with ``observe`` applied to both observation arrays."""
+    observe = observe or (lambda obs: obs)
+    return OfflineDataset(
+        observe(dataset.observations[rows]),
+        dataset.actions[rows],
+        observe(dataset.next_observations[rows]),
+        dataset.terminals[rows],
+        dataset.episode_ends[rows] & ~dataset.terminals[rows],  # the other episode ends: truncations
+    )
+
+
+class ObservationTransform:
+    """``(obs[..., :columns] - mean) / std`` in float32: the first ``columns`` entries, standardised over a dataset
+    (CORL's state normalisation, std + 1e-3) or passed through."""
+
+    def __init__(self, dataset: OfflineDataset, columns: int | None = None, standardise: bool = True):
+        self.columns = dataset.obs_dim if columns is None else columns
+        observations = dataset.observations[:, : self.columns].astype(np.float32)
+        self.mean = observations.mean(0) if standardise else np.zeros(self.columns, np.float32)
+        self.std = observations.std(0) + 1e-3 if standardise else np.ones(self.columns, np.float32)
+
+    def __call__(self, obs) -> np.ndarray:
+        return (np.asarray(obs, dtype=np.float32)[..., : self.columns] - self.mean) / self.std
+
+
+class TransformedInputs:
+    """A policy that sees each observation through ``transform``; everything else is the wrapped policy's."""
+
+    def __init__(self, policy, transform: ObservationTransform):
+        self._policy, self._transform = policy, transform
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):
+        return self._policy.predict(self._transform(observation), state, episode_start, deterministic)
+
+    def __getattr__(self, name):
+        return getattr(self._policy, name)
+
+
 def config_overrides(parser: argparse.ArgumentParser, config, items: list[str]) -> dict:
     """``--set FIELD=VALUE`` items -> {field: value} for a learner config; a bad item is a parser error."""
     fields, changes = {field.name for field in dataclasses.fields(config)}, {}
