@@ -7,11 +7,11 @@ import argparse
 import sys
 from pathlib import Path
 
-from drlhf_algos.benchmark.api import PRESETS, RESULT_FILE, RunSpec
-from drlhf_algos.benchmark.config_tree import leaf_paths, parse_overrides
+from drlhf_algos.benchmark.api import RESULT_FILE, RunSpec
 from drlhf_algos.benchmark.execute import resolve_config
 from drlhf_algos.benchmark.registry import PAPER_METHODS, available_methods
 from drlhf_algos.benchmark.suite import SUITE, check_dataset_env, ensure_dataset, suite_entry
+from drlhf_algos.config import PRESETS, leaf_paths, parse_overrides
 
 DEFAULT_ENV = "RiskyGridworld-v1"  # the maps with an open risky area (README: the v1 maps)
 
@@ -29,8 +29,8 @@ def _specs(args) -> list[RunSpec]:
     from drlhf_algos.benchmark.dataset_env import dataset_env
 
     overrides = parse_overrides(args.override)
-    for method in args.methods:
-        resolve_config(method, args.preset, overrides)  # a bad name or override fails here, naming the valid ones
+    # resolved once, here: a bad name or override fails before any work, naming the valid ones
+    trees = {method: resolve_config(method, args.preset, overrides)[1] for method in args.methods}
     pairs = _datasets(args)
     specs = []
     for name, dataset_id in pairs:
@@ -40,7 +40,8 @@ def _specs(args) -> list[RunSpec]:
             check_dataset_env(name, dataset_id, env.env_id, dict(env.env_kwargs))
         for method in args.methods:
             for seed in args.seeds:
-                specs.append(RunSpec(env.env_id, dataset_id, method, seed, args.preset, env.env_kwargs, overrides))
+                spec = RunSpec(env.env_id, dataset_id, method, seed, args.preset, env.env_kwargs, overrides)
+                specs.append(spec.with_config(trees[method]))
     return specs
 
 

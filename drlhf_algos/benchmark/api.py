@@ -12,16 +12,15 @@ from __future__ import annotations
 import hashlib
 import json
 from collections.abc import Callable, Mapping
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any, Protocol
 
+from drlhf_algos.config import PRESETS, from_plain, to_plain
 from drlhf_algos.evaluation import EvaluationResult, StepHook, evaluate
 
 RESULT_FILE = "result.json"
 """A finished run's record inside its folder ``<results>/<run key>/`` (see :mod:`drlhf_algos.benchmark.execute`)."""
-PRESETS = ("quick", "paper", "micro")
-"""Budget presets: ``quick`` (a 2-core CPU, minutes per run), ``paper`` (Appendix B), ``micro`` (tests)."""
 
 
 def config_hash(payload) -> str:
@@ -53,7 +52,8 @@ class RunSpec:
     overrides: tuple[tuple[str, object], ...] = ()
     """Config overrides as sorted ``(dotted.path, value)`` pairs, as the user typed them."""
     config: Mapping[str, Any] = field(default_factory=dict)
-    """The method's resolved config (preset + overrides) as JSON-plain data; filled in by the harness."""
+    """The method's resolved config (preset + overrides) as JSON-plain data (:meth:`with_config`); empty until
+    resolved. The harness resolves a spec once and afterwards reads the tree back with :meth:`config_tree`."""
 
     def __post_init__(self):
         if self.preset not in PRESETS:
@@ -75,6 +75,14 @@ class RunSpec:
         d["env_kwargs"] = tuple(d.get("env_kwargs", {}).items())
         d["overrides"] = tuple(d.get("overrides", {}).items())
         return cls(**d)
+
+    def with_config(self, tree) -> RunSpec:
+        """This spec carrying the resolved config ``tree`` (a frozen dataclass, or None for a method without one)."""
+        return replace(self, config=to_plain(tree) if tree is not None else {})
+
+    def config_tree(self, config_type: type):
+        """The resolved config as a tree of ``config_type``: the inverse of :meth:`with_config`."""
+        return from_plain(config_type, self.config, path=f"{self.method} config")
 
     def key(self) -> str:
         """The name of the run's results folder: a hash of everything that decides the result, including the

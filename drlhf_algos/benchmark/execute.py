@@ -12,14 +12,13 @@ import json
 import os
 import platform
 import time
-from dataclasses import replace
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
 from drlhf_algos._atomic import write_json_atomic
 from drlhf_algos.benchmark.api import RESULT_FILE, RunContext, RunExtras, RunOutcome, RunSpec
-from drlhf_algos.benchmark.config_tree import apply_overrides, to_plain
 from drlhf_algos.benchmark.registry import resolve_method
+from drlhf_algos.config import apply_overrides, to_plain
 
 RESULT_FORMAT = 2
 CACHE_DIR = "cache"
@@ -38,8 +37,9 @@ def library_versions() -> dict[str, str]:
 
 
 def resolve_config(method_name: str, preset: str, overrides: dict):
-    """``(method instance, config tree or None, its plain form)`` for ``preset`` with ``overrides`` applied; bad
-    names or overrides raise ``ValueError`` naming the valid ones (call it before any work)."""
+    """``(method instance, config tree or None, its plain form)`` for ``preset`` with ``overrides`` applied: the one
+    place a config is resolved. Bad names or overrides raise ``ValueError`` naming the valid ones (call it before
+    any work)."""
     method = resolve_method(method_name)
     make_config = getattr(method, "config", None)
     base = make_config(preset) if callable(make_config) else None
@@ -47,11 +47,26 @@ def resolve_config(method_name: str, preset: str, overrides: dict):
     return method, config, (to_plain(config) if config is not None else {})
 
 
+def _stored_tree(spec: RunSpec, method):
+    """The config tree a resolved ``spec`` carries, read back from its plain form (not resolved again)."""
+    make_config = getattr(method, "config", None)
+    if not callable(make_config):
+        raise ValueError(f"method {spec.method!r} has no config tree, but its spec carries a config")
+    tree = spec.config_tree(type(make_config(spec.preset)))
+    if to_plain(tree) != spec.config:
+        raise ValueError(f"the config of {spec.method} seed {spec.seed} does not read back as it was stored")
+    return tree
+
+
 def resolve(spec: RunSpec | dict):
-    """``(spec with its resolved config, method instance, config tree or None)``; see :func:`resolve_config`."""
+    """``(spec with its resolved config, method instance, config tree or None)``. A spec that already carries its
+    config (:meth:`RunSpec.with_config`) keeps it; one that does not is resolved by :func:`resolve_config`."""
     spec = spec if isinstance(spec, RunSpec) else RunSpec.from_dict(spec)
-    method, config, plain = resolve_config(spec.method, spec.preset, dict(spec.overrides))
-    return replace(spec, config=plain), method, config
+    if spec.config:
+        method = resolve_method(spec.method)
+        return spec, method, _stored_tree(spec, method)
+    method, config, _ = resolve_config(spec.method, spec.preset, dict(spec.overrides))
+    return spec.with_config(config), method, config
 
 
 def read_result(results_dir: str | os.PathLike, spec: RunSpec) -> dict | None:

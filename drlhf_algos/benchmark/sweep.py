@@ -19,7 +19,8 @@ def run_sweep(
 ) -> list[dict]:
     """Run every spec without a stored result; return all results in the order of ``specs``.
 
-    Every spec is resolved first (method, config, overrides), so a bad name or override fails before any work."""
+    A spec without its config is resolved first (method, config, overrides), so a bad name or override fails before
+    any work; one that carries its config (as ``drlhf bench`` builds them) is not resolved again."""
     runner = get_backend(backend)
     specs = [resolve(s)[0] for s in specs]
     todo = [s for s in specs if read_result(results_dir, s) is None]

@@ -18,7 +18,7 @@ import torch
 
 from drlhf_algos._atomic import write_json_atomic
 from drlhf_algos.benchmark.api import LearningCurve, RunContext, RunExtras, RunOutcome, RunSpec, config_hash
-from drlhf_algos.benchmark.config_tree import to_plain
+from drlhf_algos.config import to_plain
 from drlhf_algos.methods.presets import MethodConfig, method_config
 from drlhf_algos.methods.rollouts import OnlineRewardFn, PathRecorder, reward_map, task_geometry
 from drlhf_algos.offline import (

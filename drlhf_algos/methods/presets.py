@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 
+from drlhf_algos.config import PRESETS
 from drlhf_algos.offline import CODACConfig, CQLConfig, TrainConfig
 from drlhf_algos.reward import (
     BetaPriorConfig,
@@ -134,6 +135,6 @@ def _compose(name: str, preset: str) -> MethodConfig:
 
 def method_config(name: str, preset: str = "quick") -> MethodConfig:
     """The config of paper method ``name`` at ``preset`` (``quick``, ``paper`` or ``micro``)."""
-    if preset not in TRAIN:
-        raise ValueError(f"preset must be one of {list(TRAIN)}, got {preset!r}")
+    if preset not in PRESETS:
+        raise ValueError(f"preset must be one of {list(PRESETS)}, got {preset!r}")
     return _compose(name, preset)

@@ -8,9 +8,9 @@ import json
 import pytest
 
 from drlhf_algos.benchmark import RunSpec
-from drlhf_algos.benchmark.config_tree import apply_overrides, leaf_paths, parse_overrides, to_plain
 from drlhf_algos.benchmark.execute import resolve
 from drlhf_algos.cli import main
+from drlhf_algos.config import apply_overrides, leaf_paths, parse_overrides, to_plain
 from drlhf_algos.methods import presets
 
 DATASET = "risky/gridworld-layout1-tiny-v0"

@@ -1,9 +1,11 @@
-"""Config trees of frozen dataclasses: dotted-path overrides, checked where the user typed them, and plain data.
+"""Config trees of frozen dataclasses: the presets, dotted-path overrides checked where the user typed them, and
+the JSON-plain form both ways.
 
 A method's config is one frozen dataclass whose fields may be dataclasses again (``reward.member.steps``). An
 override ``path=value`` replaces one leaf; an unknown path is an error naming every valid path of that tree, and a
 value of the wrong type an error naming the path. :func:`to_plain` is the JSON-plain form that is hashed into run
-keys and stored in ``result.json``.
+keys and stored in ``result.json``; :func:`from_plain` turns it back into the tree, so a config is resolved once
+and its stored form is the run's config.
 """
 
 from __future__ import annotations
@@ -12,10 +14,16 @@ import ast
 import dataclasses
 import difflib
 import json
+import types
+import typing
 from collections.abc import Iterable, Mapping
 from typing import Any
 
-__all__ = ["apply_overrides", "leaf_paths", "parse_overrides", "to_plain"]
+__all__ = ["PRESETS", "apply_overrides", "from_plain", "leaf_paths", "parse_overrides", "to_plain"]
+
+PRESETS = ("quick", "paper", "micro")
+"""Budget presets: ``quick`` (a 2-core CPU, minutes per run), ``paper`` (Appendix B), ``micro`` (tests). Every
+preset table (:mod:`drlhf_algos.methods.presets`) and the CLI's ``--preset`` choices read this tuple."""
 
 
 def parse_overrides(items: Iterable[str]) -> dict[str, Any]:
@@ -103,3 +111,46 @@ def to_plain(config) -> Any:
     if isinstance(config, Mapping):
         return {str(k): to_plain(v) for k, v in config.items()}
     return config
+
+
+def _classes(hint) -> dict[str, type]:
+    """The dataclasses a type hint admits (``A | B | None``, ``A``), by class name."""
+    if dataclasses.is_dataclass(hint) and isinstance(hint, type):
+        return {hint.__name__: hint}
+    found = {}
+    if typing.get_origin(hint) in (typing.Union, types.UnionType):
+        for arg in typing.get_args(hint):
+            found.update(_classes(arg))
+    return found
+
+
+def _admits_tuple(hint) -> bool:
+    if hint is tuple or typing.get_origin(hint) is tuple:
+        return True
+    return typing.get_origin(hint) in (typing.Union, types.UnionType) and any(
+        _admits_tuple(a) for a in typing.get_args(hint)
+    )
+
+
+def _from_value(hint, value, path: str):
+    if isinstance(value, Mapping) and "class" in value:
+        classes = _classes(hint)
+        if value["class"] not in classes:
+            raise ValueError(f"config {path}: class {value['class']!r} is not one of {sorted(classes)}")
+        return from_plain(classes[value["class"]], value, path)
+    if isinstance(value, list) and _admits_tuple(hint):
+        return tuple(value)
+    return value
+
+
+def from_plain(cls: type, data: Mapping, path: str = "config"):
+    """The config tree of class ``cls`` whose :func:`to_plain` form is ``data``: the inverse of :func:`to_plain`
+    (classes by name from the fields' type hints, lists back to tuples where the field holds a tuple). Fields
+    ``data`` leaves out keep their defaults; a name the class lacks is an error naming the path."""
+    fields = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(data) - fields - {"class"})
+    if unknown:
+        raise ValueError(f"{path}: {cls.__name__} has no field(s) {unknown}")
+    hints = typing.get_type_hints(cls)
+    values = {name: _from_value(hints[name], v, f"{path}.{name}") for name, v in data.items() if name != "class"}
+    return cls(**values)
