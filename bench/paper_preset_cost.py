@@ -29,11 +29,12 @@ from drlhf_algos.benchmark.dataset_env import dataset_env
 from drlhf_algos.benchmark.registry import PAPER_METHODS
 from drlhf_algos.benchmark.suite import suite_entry
 from drlhf_algos.methods import OnlineRewardFn, method_config
-from drlhf_algos.offline import MeanRewards, OfflineDataset, learned_policy, make_learner
+from drlhf_algos.offline import MeanRewards, learned_policy, make_learner
+from drlhf_algos.pipeline import offline_dataset
 from drlhf_algos.preferences import from_minari
 from drlhf_algos.reward import fit_beta_prior, fit_reward_model, relabel
 from drlhf_algos.reward.beta_prior import prior_concentrations
-from drlhf_algos.reward.distributional import _sampled_returns, fit_distributional, refined_returns
+from drlhf_algos.reward.distributional import fit_distributional, refined_returns, sampled_returns
 
 SHORT, LONG = 4, 16  # optimiser steps of the two fits whose difference gives the per-step cost
 
@@ -76,7 +77,7 @@ def reward_costs(data):
     model = fit_distributional(data, dataclasses.replace(config, steps=SHORT), prior_model=prior)
     alpha, beta = prior_concentrations(prior, data)
     rng = np.random.default_rng(0)
-    refine = _seconds(lambda: refined_returns(data, alpha, beta, _sampled_returns(model, data), config, rng))
+    refine = _seconds(lambda: refined_returns(data, alpha, beta, sampled_returns(model, data), config, rng))
     distributional = (model_step + refine / config.refine_every) * config.steps
     costs[reward_kind("D-RLHF")] = prior_step * config.beta_prior.steps + distributional
     costs[reward_kind("D-RLHF-Uniform")] = distributional
@@ -92,7 +93,7 @@ def offline_key(name: str) -> tuple[str, str | None]:
 
 def offline_costs(data, bounds):
     """Seconds per update of each (learner, objective) the paper methods use, and the learners."""
-    dataset = OfflineDataset(data.observations, data.actions, data.next_observations(), data.terminations)
+    dataset = offline_dataset(data)
     rewards = MeanRewards(np.zeros(len(dataset), np.float32))
     batch_size = method_config("RLHF", "paper").train.batch_size
     rng = np.random.default_rng(0)

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from drlhf_algos._atomic import write_json_atomic, write_text_atomic  # noqa: F401  (what studies write with)
 from drlhf_algos.benchmark.api import RESULT_FILE
 from drlhf_algos.benchmark.registry import method_order
 

@@ -29,7 +29,8 @@ the methods through its registry (``drlhf_algos.benchmark.registry``), which nam
 """
 
 from drlhf_algos.methods.paper import PaperMethod
-from drlhf_algos.methods.presets import EvaluationBudget, MethodConfig, method_config
-from drlhf_algos.methods.rollouts import OnlineRewardFn
+from drlhf_algos.methods.presets import method_config
+from drlhf_algos.pipeline import EvaluationBudget, MethodConfig
+from drlhf_algos.reward import OnlineRewardFn
 
 __all__ = ["EvaluationBudget", "MethodConfig", "OnlineRewardFn", "PaperMethod", "method_config"]

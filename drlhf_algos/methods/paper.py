@@ -7,10 +7,8 @@ evaluation env of the run context, so a third-party method gets exactly the same
 from __future__ import annotations
 
 import dataclasses
-import functools
 import json
 import shutil
-import time
 from pathlib import Path
 
 import numpy as np
@@ -19,20 +17,10 @@ import torch
 from drlhf_algos._atomic import write_json_atomic
 from drlhf_algos.benchmark.api import LearningCurve, RunContext, RunExtras, RunOutcome, RunSpec, config_hash
 from drlhf_algos.config import to_plain
-from drlhf_algos.methods.presets import MethodConfig, method_config
-from drlhf_algos.methods.rollouts import OnlineRewardFn, PathRecorder, reward_map, task_geometry
-from drlhf_algos.offline import (
-    FixedRewards,
-    GaussianRewards,
-    MeanRewards,
-    OfflineDataset,
-    learned_policy,
-    make_learner,
-    normalise_rewards,
-    train,
-)
-from drlhf_algos.preferences import PreferenceData, from_minari
-from drlhf_algos.reward import fit_reward_model, load_model, relabel, save_model
+from drlhf_algos.methods.presets import method_config
+from drlhf_algos.methods.rollouts import PathRecorder, reward_map, task_geometry
+from drlhf_algos.pipeline import MethodConfig, run_pipeline
+from drlhf_algos.preferences import from_minari
 
 POLICY_FILE, REWARD_MODEL_FILE = "policy.pt", "reward_model.pt"
 
@@ -54,85 +42,74 @@ class PaperMethod:
 
     def run(self, spec: RunSpec, context: RunContext) -> RunOutcome:
         config: MethodConfig = context.config
-        stages: dict[str, float] = {}
-        clock = time.perf_counter()
         data = from_minari(spec.dataset_id)
-        model, source, normaliser, labels = self._rewards(data, spec, config, context)
-        stages["reward_model"] = time.perf_counter() - clock
-
-        clock = time.perf_counter()
-        dataset = OfflineDataset(
-            data.observations, data.actions, data.next_observations(), data.terminations, data.truncations
-        )
+        if config.reward is None and (data.privileged is None or data.privileged.rewards is None):
+            raise ValueError(f"{self.name} needs the dataset's true rewards; {spec.dataset_id} records none")
         env = context.make_env()
         space, geometry = env.action_space, task_geometry(env)
         env.close()
-        bounds = {} if data.num_actions is not None else {"action_low": space.low, "action_high": space.high}
-        learner = make_learner(config.offline, dataset, source, seed=spec.seed, **bounds)
-        acting = functools.partial(self._policy, learner, model, data.num_actions, config, normaliser)
-        curve = _Curve(context.workdir / "curve.json", config, acting, context, spec.seed)
-        schedule = dataclasses.replace(config.train, progress=context.progress)
-        train(learner, dataset, source, schedule, spec.seed, run_dir=context.workdir / "offline", on_update=curve)
-        stages["offline_rl"] = time.perf_counter() - clock
-
-        clock = time.perf_counter()
+        cache = None if config.reward is None else self._reward_cache(spec, config, context)
         paths = PathRecorder(config.evaluation.trajectories, geometry)
-        policy = acting()
-        result = context.evaluate(policy, n_episodes=config.evaluation.episodes, on_step=paths)
-        stages["evaluation"] = time.perf_counter() - clock
-        policy.save(context.run_dir / POLICY_FILE)
+        curve = _Curve(context.workdir / "curve.json", config, context, spec.seed)
+        done = run_pipeline(
+            data,
+            config,
+            spec.seed,
+            context.make_env,
+            reward_cache=cache,
+            run_dir=context.workdir / "offline",
+            curve=curve.bind,
+            on_step=paths,
+            action_space=space,
+            progress=context.progress,
+        )
+        if cache is not None:
+            shutil.copyfile(cache, context.run_dir / REWARD_MODEL_FILE)
+        done.policy.save(context.run_dir / POLICY_FILE)
+        rewards = done.rewards
         extras = RunExtras(
             curve=LearningCurve(**curve.points),
             trajectories=paths.paths,
-            reward_map=None if labels is None else reward_map(data, labels.mean, labels.std),
+            reward_map=None if rewards.labels is None else reward_map(data, rewards.labels.mean, rewards.labels.std),
             geometry=geometry,
-            stage_seconds=stages,
-            other={} if normaliser is None else {"reward_normalisation": normaliser.record()},
+            stage_seconds=report_stages(done.seconds),
+            other={} if rewards.normaliser is None else {"reward_normalisation": rewards.normaliser.record()},
         )
-        return RunOutcome.from_evaluation(result, extras)
+        return RunOutcome.from_evaluation(done.evaluation, extras)
 
-    def _rewards(self, data: PreferenceData, spec: RunSpec, config: MethodConfig, context: RunContext):
-        """(model, reward source, normaliser, relabelled rewards): the learned reward, normalised as the config
-        says; or, for the Oracle methods (no reward config), the dataset's true rewards as they are."""
-        if config.reward is None:
-            if data.privileged is None or data.privileged.rewards is None:
-                raise ValueError(f"{self.name} needs the dataset's true rewards; {spec.dataset_id} records none")
-            return None, FixedRewards(data.privileged.rewards), None, None
-        model = self._reward_model(data, spec, config, context)
-        labels = relabel(model, data)
-        source = (GaussianRewards if config.sample_rewards else MeanRewards)(labels.mean, labels.std)
-        source, normaliser = normalise_rewards(source, config.offline.reward_normalisation)
-        return model, source, normaliser, labels
-
-    def _reward_model(self, data: PreferenceData, spec: RunSpec, config: MethodConfig, context: RunContext):
-        """Fit the reward model, or load it from the cache shared by the runs with the same reward config; a copy
-        goes next to the run's policy."""
-        cache = Path(context.cache_dir or context.workdir) / "reward_models"
-        path = cache / f"{reward_model_key(spec.dataset_id, spec.seed, config.reward)}.pt"
-        if not path.exists():
-            save_model(fit_reward_model(data, config.reward, seed=spec.seed, progress=context.progress), path)
+    def _reward_cache(self, spec: RunSpec, config: MethodConfig, context: RunContext) -> Path:
+        """Where the reward model of this run's reward config is cached, shared by the runs with the same one."""
         context.run_dir.mkdir(parents=True, exist_ok=True)
-        shutil.copyfile(path, context.run_dir / REWARD_MODEL_FILE)
-        return load_model(path)  # identical predictions to a later cache hit (eval mode, same weights)
+        cache = Path(context.cache_dir or context.workdir) / "reward_models"
+        return cache / f"{reward_model_key(spec.dataset_id, spec.seed, config.reward)}.pt"
 
-    def _policy(self, learner, model, num_actions: int | None, config: MethodConfig, normaliser):
-        """The acting policy now; static CVaR moves its threshold by the (normalised) learned rewards it was
-        trained on."""
-        if getattr(config.offline, "objective", None) != "static_cvar" or model is None:
-            return learned_policy(learner)
-        return learned_policy(learner, reward_fn=OnlineRewardFn(model, num_actions, normaliser))
+
+REPORT_STAGES = {"reward_model": ("fit_reward", "relabel", "normalise"), "offline_rl": ("dataset", "learner", "train")}
+REPORT_STAGES["evaluation"] = ("evaluate",)
+
+
+def report_stages(seconds: dict[str, float]) -> dict[str, float]:
+    """The pipeline's stage seconds summed into the report's three columns (a column none of whose stages ran, such
+    as an Oracle's reward model, is left out)."""
+    groups = {name: [seconds[s] for s in stages if s in seconds] for name, stages in REPORT_STAGES.items()}
+    return {name: sum(values) for name, values in groups.items() if values}
 
 
 class _Curve:
     """Learning-curve evaluations at evenly spaced updates, kept in ``path`` so a resumed run keeps them."""
 
-    def __init__(self, path: Path, config: MethodConfig, acting, context: RunContext, seed: int):
-        self.path, self.acting, self.context, self.seed = path, acting, context, seed
+    def __init__(self, path: Path, config: MethodConfig, context: RunContext, seed: int):
+        self.path, self.acting, self.context, self.seed = path, None, context, seed
         budget, n = config.evaluation, config.train.n_updates
         self.episodes = budget.curve_episodes
         self.at = {round(n * (i + 1) / budget.curve_points) for i in range(budget.curve_points)}
         empty = {"update": [], "reward_mean": [], "violations_mean": []}
         self.points = json.loads(path.read_text()) if path.exists() else empty
+
+    def bind(self, acting) -> _Curve:
+        """This curve evaluating the policies ``acting()`` returns: the pipeline's ``on_update`` hook."""
+        self.acting = acting
+        return self
 
     def __call__(self, step: int, metrics: dict) -> None:
         if step not in self.at or step in self.points["update"]:

@@ -10,10 +10,10 @@ steps are ``reward.member.steps``); ``drlhf methods --config D-RLHF`` prints a m
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass
 
 from drlhf_algos.config import PRESETS
 from drlhf_algos.offline import CODACConfig, CQLConfig, TrainConfig
+from drlhf_algos.pipeline import EvaluationBudget, MethodConfig
 from drlhf_algos.reward import (
     BetaPriorConfig,
     BradleyTerryConfig,
@@ -21,38 +21,6 @@ from drlhf_algos.reward import (
     EnsembleConfig,
     TransformerConfig,
 )
-
-
-@dataclass(frozen=True)
-class EvaluationBudget:
-    """How a paper method is evaluated."""
-
-    episodes: int = 100
-    """Evaluation episodes after training (the paper: 100)."""
-    curve_points: int = 10
-    """Evaluations during training for the learning curve (Figure 7), evenly spaced; 0 for none."""
-    curve_episodes: int = 20
-    """Episodes per learning-curve evaluation."""
-    trajectories: int = 10
-    """Evaluation episodes whose (x, y) path is kept for the trajectory figures: the first ones evaluated."""
-
-
-@dataclass(frozen=True)
-class MethodConfig:
-    """Everything a paper method's run depends on besides its data and seed."""
-
-    reward: BradleyTerryConfig | EnsembleConfig | DistributionalConfig | None
-    """Reward model; its type picks the learner (:func:`drlhf_algos.reward.fit_reward_model`). None: the dataset's
-    true rewards (the Oracle methods, an upper bound that reads privileged signals)."""
-    offline: CQLConfig | CODACConfig
-    """Offline learner: CQL, or CODAC with its actor objective (``offline.objective``)."""
-    train: TrainConfig
-    """Offline updates, batch size, checkpoint interval."""
-    evaluation: EvaluationBudget
-    """Evaluation episodes, learning curve, recorded paths."""
-    sample_rewards: bool = False
-    """Fresh per-step reward draws N(mean, std) in every batch (D-RLHF) instead of the model's mean."""
-
 
 _SMALL = TransformerConfig(d_model=32, num_heads=2, num_layers=1, feedforward_dim=64, dropout=0.0)
 _QUICK_STEPS = {"steps": 300, "batch_size": 32, "learning_rate": 1e-3}

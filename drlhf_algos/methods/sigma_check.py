@@ -29,17 +29,27 @@ from __future__ import annotations
 import collections
 import dataclasses
 import math
+from collections.abc import Mapping
 
 import numpy as np
 import torch
 
-from drlhf_algos.evaluation import evaluate
-from drlhf_algos.methods.presets import MethodConfig, method_config
-from drlhf_algos.methods.rollouts import OnlineRewardFn
-from drlhf_algos.offline import GaussianRewards, OfflineDataset, learned_policy, make_learner, train
-from drlhf_algos.offline.normalise import fit_normaliser
+from drlhf_algos.config import apply_overrides
+from drlhf_algos.methods.presets import method_config
+from drlhf_algos.offline import GaussianRewards
+from drlhf_algos.pipeline import (
+    MethodConfig,
+    RewardStage,
+    acting_policy,
+    build_learner,
+    evaluate_policy,
+    fit_reward,
+    normalise,
+    offline_dataset,
+    relabel_rewards,
+    train_learner,
+)
 from drlhf_algos.preferences import PreferenceData
-from drlhf_algos.reward import fit_reward_model, relabel
 
 SWITCH_RATIO = 3.0
 """sigma_risky / sigma_safe at which the reference paths' closed-form CVaR_alpha are equal."""
@@ -178,21 +188,19 @@ class CheckSetup:
     config: MethodConfig  # D-RLHF's config at the preset: its offline learner is the one the check trains
 
     @classmethod
-    def fit(cls, data: PreferenceData, seed: int, preset: str = "quick", switch_ratio: float = SWITCH_RATIO):
-        """Fit D-RLHF's reward model at ``preset`` with ``seed`` and derive the rest from it."""
-        config = method_config("D-RLHF", preset)
+    def fit(cls, data: PreferenceData, seed: int, config: MethodConfig, switch_ratio: float = SWITCH_RATIO):
+        """Fit the reward model of ``config`` (D-RLHF's, resolved) with ``seed`` and derive the rest from it."""
         offline = config.offline
-        model = fit_reward_model(data, config.reward, seed=seed)
-        expected = relabel(model, data).mean
-        normaliser = fit_normaliser(expected, offline.reward_normalisation)
-        mean = normaliser(expected)
+        model = fit_reward(data, config.reward, seed)
+        rewards = normalise(relabel_rewards(model, data), config, model)
+        mean = rewards.normaliser(rewards.labels.mean)
         paths = reference_paths(data)  # a clear error where the data records no costs
         risky = data.privileged.costs > 0
         weights = {name: path_weights(mean, risky, idx, offline.gamma) for name, idx in paths.items()}
         offsets = data.episode_offsets
         risky_episodes = np.array([risky[offsets[e] : offsets[e + 1]].any() for e in range(data.num_episodes)])
         sigma_safe = sigma_for_switch(weights["risky"], weights["safe"], offline.cvar_alpha, switch_ratio)
-        return cls(data, model, normaliser, mean, risky, risky_episodes, weights, sigma_safe, config)
+        return cls(data, model, rewards.normaliser, mean, risky, risky_episodes, weights, sigma_safe, config)
 
     @property
     def gamma(self) -> float:
@@ -217,35 +225,36 @@ class CheckSetup:
         }
 
 
+def check_config(preset: str = "quick", overrides: Mapping | None = None) -> MethodConfig:
+    """D-RLHF's config at ``preset`` with ``overrides`` (dotted paths, as ``drlhf --override`` takes them): what the
+    check fits and trains."""
+    return apply_overrides(method_config("D-RLHF", preset), dict(overrides or {}), owner="the sigma check")
+
+
 def run_check(
     data: PreferenceData,
     env_factory,
     seed: int,
     ratios=RATIOS,
     preset: str = "quick",
-    n_updates: int | None = None,
     episodes: int = 20,
     switch_ratio: float = SWITCH_RATIO,
-    offline_changes: dict | None = None,
+    overrides: Mapping | None = None,
 ) -> list[CheckRow]:
-    """Fit D-RLHF's reward model (``preset``), then for each ratio train static-CVaR CODAC (D-RLHF's offline config,
-    with ``offline_changes`` to its fields, e.g. ``{"layer_norm": True}``) on its normalised mean with the hand-set
-    std and evaluate it ``episodes`` times on ``env_factory()``."""
-    setup = CheckSetup.fit(data, seed, preset, switch_ratio)
-    config = setup.config
-    if offline_changes:
-        config = dataclasses.replace(config, offline=dataclasses.replace(config.offline, **offline_changes))
-    dataset = OfflineDataset(
-        data.observations, data.actions, data.next_observations(), data.terminations, data.truncations
-    )
-    schedule = config.train if n_updates is None else dataclasses.replace(config.train, n_updates=n_updates)
+    """Fit D-RLHF's reward model, then for each ratio train static-CVaR CODAC on its normalised mean with the
+    hand-set std and evaluate it ``episodes`` times on ``env_factory()``; the config is :func:`check_config`'s
+    (e.g. ``overrides={"offline.layer_norm": True}``)."""
+    config = check_config(preset, overrides)
+    setup = CheckSetup.fit(data, seed, config, switch_ratio)
+    dataset = offline_dataset(data)
     rows = []
     for ratio in ratios:
         source = GaussianRewards(setup.mean, setup.std(ratio))
-        learner = make_learner(config.offline, dataset, source, seed=seed)
-        train(learner, dataset, source, schedule, seed)
-        reward_fn = OnlineRewardFn(setup.model, data.num_actions, setup.normaliser)
-        result = evaluate(learned_policy(learner, reward_fn=reward_fn), env_factory, n_episodes=episodes, seed=seed + 1)
+        learner = build_learner(config.offline, dataset, source, seed)
+        train_learner(learner, dataset, source, config.train, seed)
+        rewards = RewardStage(source, setup.model, normaliser=setup.normaliser)
+        policy = acting_policy(learner, rewards, data.num_actions, config.offline)
+        result = evaluate_policy(policy, env_factory, episodes, seed + 1)
         violations = np.asarray(result.episode_violations)
         rows.append(
             CheckRow(
@@ -264,6 +273,7 @@ __all__ = [
     "SWITCH_RATIO",
     "CheckRow",
     "CheckSetup",
+    "check_config",
     "gaussian_cvar",
     "path_weights",
     "policy_cvar",

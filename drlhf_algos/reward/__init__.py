@@ -13,6 +13,7 @@ from drlhf_algos.reward.map_update import comparisons_from_labels, log_posterior
 from drlhf_algos.reward.methods import fit_reward_model
 from drlhf_algos.reward.models import RewardModel
 from drlhf_algos.reward.networks import MLPConfig, TransformerConfig
+from drlhf_algos.reward.online import OnlineRewardFn
 from drlhf_algos.reward.relabel import RewardLabels, relabel
 from drlhf_algos.reward.serialization import load_model, save_model
 
@@ -22,6 +23,7 @@ __all__ = [
     "DistributionalConfig",
     "EnsembleConfig",
     "MLPConfig",
+    "OnlineRewardFn",
     "RewardLabels",
     "RewardModel",
     "TransformerConfig",

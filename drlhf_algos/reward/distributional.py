@@ -51,7 +51,14 @@ from drlhf_algos.reward.map_update import comparisons_from_labels, eq8_iteration
 from drlhf_algos.reward.models import GaussianRewardModel, segment_returns
 from drlhf_algos.reward.networks import MLPConfig, TransformerConfig
 
-__all__ = ["DistributionalConfig", "energy_score", "fit_distributional", "refined_returns"]
+__all__ = [
+    "DistributionalConfig",
+    "energy_score",
+    "fit_distributional",
+    "item_problem",
+    "refined_returns",
+    "sampled_returns",
+]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -115,7 +122,8 @@ def energy_score(model_returns: torch.Tensor, targets: torch.Tensor) -> torch.Te
 
 
 @torch.no_grad()
-def _sampled_returns(model: GaussianRewardModel, data: PreferenceData, batch_size: int = 256) -> np.ndarray:
+def sampled_returns(model: GaussianRewardModel, data: PreferenceData, batch_size: int = 256) -> np.ndarray:
+    """One draw of every segment's discounted return under ``model`` (the MAP refinement's starting point)."""
     num_items = data.segments.episodes.shape[0]
     out = []
     for begin in range(0, num_items, batch_size):
@@ -125,7 +133,7 @@ def _sampled_returns(model: GaussianRewardModel, data: PreferenceData, batch_siz
     return np.concatenate(out)
 
 
-def _item_problem(data, alpha, beta, index, n):
+def item_problem(data, alpha, beta, index, n):
     """Per-item prior (first member's) and the weighted comparisons between distinct items."""
     first = np.zeros(n, np.int64)
     first[index[::-1]] = np.arange(index.size)[::-1]  # first member of each item
@@ -146,7 +154,7 @@ def refined_returns(
     """
     init = np.asarray(init, dtype=np.float64)
     index, n = (np.arange(init.shape[-1]), init.shape[-1]) if items is None else items
-    alpha, beta, (winners, losers, weights), num_pairs = _item_problem(data, alpha, beta, index, n)
+    alpha, beta, (winners, losers, weights), num_pairs = item_problem(data, alpha, beta, index, n)
     starts = np.broadcast_to(init, (config.target_samples, init.shape[-1]))
     starts = np.stack([np.bincount(index, row, n) / np.bincount(index, minlength=n) for row in starts])
     if config.literal_refinement:
@@ -194,7 +202,7 @@ def fit_distributional(
     def loss_fn(step):
         if step % config.refine_every == 0:
             draws = config.target_samples if config.literal_refinement else 1
-            init = np.stack([_sampled_returns(model.eval(), data) for _ in range(draws)])
+            init = np.stack([sampled_returns(model.eval(), data) for _ in range(draws)])
             model.train()
             state["targets"] = torch.from_numpy(
                 refined_returns(data, alpha, beta, init, config, rng, items).astype(np.float32)

@@ -32,14 +32,15 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from drlhf_algos.config import apply_overrides
 from drlhf_algos.methods.presets import DISTRIBUTIONAL
+from drlhf_algos.pipeline import fit_reward, relabel_rewards
 from drlhf_algos.preferences import from_minari
 from drlhf_algos.reward.beta_prior import fit_beta_prior, prior_concentrations
 from drlhf_algos.reward.diagnostics import item_evidence
-from drlhf_algos.reward.distributional import DistributionalConfig, _item_problem, fit_distributional, refined_returns
+from drlhf_algos.reward.distributional import DistributionalConfig, item_problem, refined_returns
 from drlhf_algos.reward.items import map_items
 from drlhf_algos.reward.map_update import eq8_iterations
-from drlhf_algos.reward.relabel import relabel
 
 LAYOUTS = {"v1-1": "risky/gridworld/layout1-v1", "v1-2": "risky/gridworld/layout2-v1",
            "v1-3": "risky/gridworld/layout3-v1", "v0-1": "risky/gridworld-layout1-v0"}  # fmt: skip
@@ -127,7 +128,7 @@ def part_literal(rows, layout):
     first = _first_members(index, n)
     model = fit_beta_prior(data, QUICK.beta_prior, 0, (index, n))
     alpha_s, beta_s = prior_concentrations(model, data)
-    alpha, beta, (winners, losers, weights), _ = _item_problem(data, alpha_s, beta_s, index, n)
+    alpha, beta, (winners, losers, weights), _ = item_problem(data, alpha_s, beta_s, index, n)
     starts = np.random.default_rng(0).normal(size=(16, n))
     perturbed = refined_returns(data, alpha_s, beta_s, np.zeros(index.size), DistributionalConfig(target_samples=16),
                                 np.random.default_rng(0), (index, n))[:, first]  # fmt: skip
@@ -159,14 +160,14 @@ def _mean_std_cvar(draws: np.ndarray, level: float = 0.1) -> tuple[float, float,
     return float(draws.mean()), float(draws.std()), float(tail.mean())
 
 
-def fit_condition(layout, seed, segment_length=8, **changes):
-    """One fit: path statistics and per-region reward statistics."""
+def fit_condition(layout, seed, segment_length=8, overrides=()):
+    """One fit of D-RLHF's quick reward model with ``overrides`` (dotted paths into it): path statistics and
+    per-region reward statistics."""
     torch.set_num_threads(1)
     data = dataset(layout, segment_length)
-    beta_steps = changes.pop("beta_steps", QUICK.beta_prior.steps)
-    config = dataclasses.replace(QUICK, beta_prior=dataclasses.replace(QUICK.beta_prior, steps=beta_steps), **changes)
+    config = apply_overrides(QUICK, dict(overrides), owner="D-RLHF's quick reward model")
     start = time.perf_counter()
-    labels = relabel(fit_distributional(data, config, seed), data)
+    labels = relabel_rewards(fit_reward(data, config, seed), data)
     classes, rng = episode_classes(data), np.random.default_rng(seed)
     out = {"fit_s": time.perf_counter() - start}
     paths = {"risky": [int(np.argmax(classes == 1))], "safe": [int(np.argmax(classes == 0))],
@@ -180,21 +181,22 @@ def fit_condition(layout, seed, segment_length=8, **changes):
     return out
 
 
-CONDITIONS = {
-    "default": {},
-    "items=segment": {"itemisation": "segment"},
-    "no centring": {"centre_draws": False},
-    "prior=uniform": {"prior": "uniform"},
-    "prior steps=300": {"beta_steps": 300},
-    "segment length 4": {"segment_length": 4},
-    "segment length 16": {"segment_length": 16},
-    "reward steps=1500": {"steps": 1500},  # 5x the quick reward-model budget: is the break in the model's fit?
+CONDITIONS = {  # (dataset segment length, overrides of the reward config as drlhf --override reward.PATH=V takes them)
+    "default": (8, {}),
+    "items=segment": (8, {"itemisation": "segment"}),
+    "no centring": (8, {"centre_draws": False}),
+    "prior=uniform": (8, {"prior": "uniform"}),
+    "prior steps=300": (8, {"beta_prior.steps": 300}),
+    "segment length 4": (4, {}),
+    "segment length 16": (16, {}),
+    "reward steps=1500": (8, {"steps": 1500}),  # 5x the quick reward-model budget: is the break in the model's fit?
 }
 
 
 def _job(args):
     layout, condition, seed = args
-    return layout, condition, seed, fit_condition(layout, seed, **dict(CONDITIONS[condition]))
+    segment_length, overrides = CONDITIONS[condition]
+    return layout, condition, seed, fit_condition(layout, seed, segment_length, overrides)
 
 
 def ablation_jobs(seeds):

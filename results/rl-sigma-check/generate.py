@@ -23,10 +23,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from drlhf_algos._atomic import write_json_atomic, write_text_atomic
 from drlhf_algos.benchmark.dataset_env import dataset_env
+from drlhf_algos.benchmark.results import write_json_atomic, write_text_atomic
 from drlhf_algos.benchmark.suite import ensure_dataset
-from drlhf_algos.methods.sigma_check import RATIOS, CheckRow, CheckSetup, run_check
+from drlhf_algos.methods.sigma_check import RATIOS, CheckRow, CheckSetup, check_config, run_check
 from drlhf_algos.preferences import from_minari
 
 
@@ -65,7 +65,7 @@ def backfill(runs: dict[str, dict], data, dataset_id: str) -> None:
     for key, run in runs.items():
         if not key.startswith(f"{dataset_id}:") or all("policy_cvar_risky" in row for row in run["rows"]):
             continue
-        setup = CheckSetup.fit(data, run["seed"])
+        setup = CheckSetup.fit(data, run["seed"], check_config())
         for row in run["rows"]:
             fresh = setup.prediction(row["ratio"])
             if abs(fresh["sigma_safe"] - row["sigma_safe"]) > 1e-6 * abs(row["sigma_safe"]):

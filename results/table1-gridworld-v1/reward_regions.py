@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from drlhf_algos._atomic import write_text_atomic
+from drlhf_algos.benchmark.results import write_text_atomic
 
 METHOD_ORDER = ("RLHF", "E-RLHF", "CQL-HF", "CODAC-HF", "D-RLHF-Uniform", "D-RLHF-Neutral", "D-RLHF")
 

@@ -16,8 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-from drlhf_algos._atomic import write_text_atomic
 from drlhf_algos.benchmark.dataset_env import dataset_env
+from drlhf_algos.benchmark.results import write_text_atomic
 
 ACTIONS = {
     "up": (0, 1),

@@ -118,7 +118,7 @@ def test_static_cvar_codac_switches_path_where_the_closed_form_does(tmp_path, mo
         seed=0,
         ratios=(0.0, 4.0),
         episodes=10,
-        offline_changes={"layer_norm": True},
+        overrides={"offline.layer_norm": True},
     )
     assert [r.predicted for r in rows] == ["risky", "safe"]
     assert [r.observed for r in rows] == ["risky", "safe"]

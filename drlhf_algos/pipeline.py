@@ -1,0 +1,252 @@
+"""The pipeline of every paper method as one library call: fit reward -> relabel -> normalise -> offline dataset ->
+learner -> train -> evaluate.
+
+:func:`run_pipeline` runs the stages in that order on preference data with a :class:`MethodConfig`; each stage is
+also a public function here that returns what the next needs, so a study that changes one stage (the sigma check
+sets the reward std by hand) calls the others as they are. Every stage's seconds land in a :class:`Stopwatch`.
+``PaperMethod`` (the harness's methods), the sigma check and the ``results/`` generators run through this module.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from contextlib import contextmanager
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+from drlhf_algos.evaluation import EvaluationResult, StepHook, evaluate
+from drlhf_algos.offline import (
+    CODACConfig,
+    CQLConfig,
+    FixedRewards,
+    GaussianRewards,
+    MeanRewards,
+    OfflineDataset,
+    RewardNormaliser,
+    RewardSource,
+    TrainConfig,
+    learned_policy,
+    make_learner,
+    normalise_rewards,
+    train,
+)
+from drlhf_algos.preferences import PreferenceData
+from drlhf_algos.reward import (
+    BradleyTerryConfig,
+    DistributionalConfig,
+    EnsembleConfig,
+    OnlineRewardFn,
+    RewardLabels,
+    fit_reward_model,
+    load_model,
+    relabel,
+    save_model,
+)
+
+__all__ = [
+    "EvaluationBudget",
+    "MethodConfig",
+    "PipelineResult",
+    "RewardStage",
+    "Stopwatch",
+    "acting_policy",
+    "build_learner",
+    "evaluate_policy",
+    "fit_reward",
+    "normalise",
+    "offline_dataset",
+    "relabel_rewards",
+    "run_pipeline",
+    "train_learner",
+    "true_rewards",
+]
+
+
+@dataclass(frozen=True)
+class EvaluationBudget:
+    """How a paper method is evaluated."""
+
+    episodes: int = 100
+    """Evaluation episodes after training (the paper: 100)."""
+    curve_points: int = 10
+    """Evaluations during training for the learning curve (Figure 7), evenly spaced; 0 for none."""
+    curve_episodes: int = 20
+    """Episodes per learning-curve evaluation."""
+    trajectories: int = 10
+    """Evaluation episodes whose (x, y) path is kept for the trajectory figures: the first ones evaluated."""
+
+
+@dataclass(frozen=True)
+class MethodConfig:
+    """Everything a paper method's run depends on besides its data and seed."""
+
+    reward: BradleyTerryConfig | EnsembleConfig | DistributionalConfig | None
+    """Reward model; its type picks the learner (:func:`drlhf_algos.reward.fit_reward_model`). None: the dataset's
+    true rewards (the Oracle methods, an upper bound that reads privileged signals)."""
+    offline: CQLConfig | CODACConfig
+    """Offline learner: CQL, or CODAC with its actor objective (``offline.objective``)."""
+    train: TrainConfig
+    """Offline updates, batch size, checkpoint interval."""
+    evaluation: EvaluationBudget
+    """Evaluation episodes, learning curve, recorded paths."""
+    sample_rewards: bool = False
+    """Fresh per-step reward draws N(mean, std) in every batch (D-RLHF) instead of the model's mean."""
+
+
+@dataclass
+class Stopwatch:
+    """Seconds per named stage, in the order the stages ran (a stage timed twice adds up)."""
+
+    seconds: dict[str, float] = field(default_factory=dict)
+
+    @contextmanager
+    def stage(self, name: str):
+        start = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.seconds[name] = self.seconds.get(name, 0.0) + time.perf_counter() - start
+
+
+def _timed(watch: Stopwatch | None, name: str):
+    return (watch or Stopwatch()).stage(name)
+
+
+def fit_reward(data: PreferenceData, config, seed: int, cache: Path | None = None, progress: bool = False, watch=None):
+    """The reward model of ``config`` fitted on ``data``. With ``cache`` (a ``.pt`` path) a model stored there is
+    loaded instead, and a new fit is stored there first and read back, so a fit and a later cache hit predict
+    identically."""
+    with _timed(watch, "fit_reward"):
+        if cache is None:
+            return fit_reward_model(data, config, seed=seed, progress=progress)
+        if not cache.exists():
+            save_model(fit_reward_model(data, config, seed=seed, progress=progress), cache)
+        return load_model(cache)
+
+
+def relabel_rewards(model, data: PreferenceData, watch: Stopwatch | None = None) -> RewardLabels:
+    """Per-transition reward mean and std of ``model`` over ``data``, in flat order."""
+    with _timed(watch, "relabel"):
+        return relabel(model, data)
+
+
+@dataclass(frozen=True)
+class RewardStage:
+    """What the offline learner trains on: the reward source and how the learned rewards were normalised."""
+
+    source: RewardSource
+    model: Any = None
+    """The learned reward model, or None for the dataset's true rewards."""
+    labels: RewardLabels | None = None
+    normaliser: RewardNormaliser | None = None
+
+
+def normalise(labels: RewardLabels, config: MethodConfig, model=None, watch: Stopwatch | None = None) -> RewardStage:
+    """The reward source of ``config`` (mean rewards, or fresh Gaussian draws with ``sample_rewards``) normalised
+    as ``config.offline.reward_normalisation`` says."""
+    with _timed(watch, "normalise"):
+        source = (GaussianRewards if config.sample_rewards else MeanRewards)(labels.mean, labels.std)
+        source, normaliser = normalise_rewards(source, config.offline.reward_normalisation)
+    return RewardStage(source, model, labels, normaliser)
+
+
+def true_rewards(data: PreferenceData) -> RewardStage:
+    """The dataset's true per-step rewards as they are (the Oracle methods: ``config.reward`` is None)."""
+    if data.privileged is None or data.privileged.rewards is None:
+        raise ValueError("a method without a reward model trains on the true rewards, which the dataset lacks")
+    return RewardStage(FixedRewards(data.privileged.rewards))
+
+
+def offline_dataset(data: PreferenceData, watch: Stopwatch | None = None) -> OfflineDataset:
+    """The transitions of ``data`` in flat order, the order the reward stages label them in."""
+    with _timed(watch, "dataset"):
+        return OfflineDataset(
+            data.observations, data.actions, data.next_observations(), data.terminations, data.truncations
+        )
+
+
+def build_learner(config, dataset: OfflineDataset, source: RewardSource, seed: int, action_space=None, watch=None):
+    """The offline learner of ``config`` (CQL or CODAC); ``action_space`` bounds continuous actions."""
+    bounds = {} if action_space is None else {"action_low": action_space.low, "action_high": action_space.high}
+    with _timed(watch, "learner"):
+        return make_learner(config, dataset, source, seed=seed, **bounds)
+
+
+def train_learner(learner, dataset, source, schedule: TrainConfig, seed: int, run_dir=None, on_update=None, watch=None):
+    """``schedule.n_updates`` updates (resuming from ``run_dir``'s checkpoint where there is one)."""
+    with _timed(watch, "train"):
+        return train(learner, dataset, source, schedule, seed, run_dir=run_dir, on_update=on_update)
+
+
+def acting_policy(learner, rewards: RewardStage, num_actions: int | None, offline_config):
+    """The learner's acting policy now; a static-CVaR policy moves its threshold by the learned rewards, mapped as
+    the rewards its critic was trained on."""
+    if getattr(offline_config, "objective", None) != "static_cvar" or rewards.model is None:
+        return learned_policy(learner)
+    return learned_policy(learner, reward_fn=OnlineRewardFn(rewards.model, num_actions, rewards.normaliser))
+
+
+def evaluate_policy(policy, env_factory, episodes: int, seed: int, on_step=None, watch=None) -> EvaluationResult:
+    """:func:`drlhf_algos.evaluate` of ``policy`` over ``episodes`` seeded episodes of ``env_factory()``."""
+    with _timed(watch, "evaluate"):
+        return evaluate(policy, env_factory, n_episodes=episodes, seed=seed, on_step=on_step)
+
+
+@dataclass
+class PipelineResult:
+    """What :func:`run_pipeline` returns: every stage's product and its seconds."""
+
+    rewards: RewardStage
+    dataset: OfflineDataset
+    learner: Any
+    policy: Any
+    evaluation: EvaluationResult
+    seconds: dict[str, float]
+
+
+def run_pipeline(
+    data: PreferenceData,
+    config: MethodConfig,
+    seed: int,
+    env_factory: Callable[[], Any],
+    *,
+    reward_cache: Path | None = None,
+    run_dir: Path | None = None,
+    curve: Callable[[Callable[[], Any]], Callable[[int, dict], None]] | None = None,
+    on_step: StepHook | None = None,
+    action_space=None,
+    progress: bool = False,
+) -> PipelineResult:
+    """Every stage on ``data`` with ``config`` and ``seed``; evaluation on ``env_factory()``.
+
+    ``reward_cache``: where the reward model is stored and reused (:func:`fit_reward`). ``run_dir``: the offline
+    checkpoints, so an interrupted run resumes. ``curve``: given the acting-policy factory, returns the
+    ``on_update(step, metrics)`` hook of training (the harness's learning curve). ``on_step``: evaluation's hook.
+    ``action_space``: the continuous actions' bounds (default: read from one ``env_factory()`` env).
+    """
+    watch = Stopwatch()
+    if config.reward is None:
+        rewards = true_rewards(data)
+    else:
+        model = fit_reward(data, config.reward, seed, reward_cache, progress, watch)
+        rewards = normalise(relabel_rewards(model, data, watch), config, model, watch)
+    dataset = offline_dataset(data, watch)
+    if data.num_actions is not None:
+        action_space = None
+    elif action_space is None:
+        env = env_factory()
+        action_space = env.action_space
+        env.close()
+    learner = build_learner(config.offline, dataset, rewards.source, seed, action_space, watch)
+
+    def acting():
+        return acting_policy(learner, rewards, data.num_actions, config.offline)
+
+    schedule = replace(config.train, progress=progress)
+    on_update = None if curve is None else curve(acting)
+    train_learner(learner, dataset, rewards.source, schedule, seed, run_dir, on_update, watch)
+    policy = acting()
+    result = evaluate_policy(policy, env_factory, config.evaluation.episodes, seed, on_step, watch)
+    return PipelineResult(rewards, dataset, learner, policy, result, watch.seconds)
