@@ -115,7 +115,7 @@ class RiskyPointMazeEnv(PointMazeEnv, _MazeWithRiskyTiles):
     its sparse reward must be backed up that many times before the critic of an offline learner sees it near the
     start: at the quick preset's 2 000 updates (a target network that moves 0.5% per update) it has not, the critic's
     values of the dataset's actions do not fall with the distance to the goal, and the actor follows little more than
-    the behaviour data (``bench/value_propagation.py``, ``results/README.md``). With 22-50 decisions per episode,
+    the behaviour data (``results/README.md``, PointMaze). With 22-50 decisions per episode,
     as many as the Gridworld's, CQL on the true rewards reaches the goal on every layout. The physics, the noise
     (drawn at every MuJoCo step, as in v1) and the maps are v1's.
 

@@ -15,9 +15,10 @@ def test_the_oracle_reaches_the_pointmaze_goal_from_a_small_dataset(tmp_path, mo
     """CQL on the true rewards of 40 episodes of RiskyPointMaze-v2 layout 1 (a fifth of the published dataset),
     quick preset, two seeds: at least 0.8 of the evaluation episodes reach the goal on each.
 
-    Measured with ``bench/oracle_curve.py`` on this data: success 1.00 at 2000 updates on seeds 0 and 1 (0.55 and
-    0.00 at 500). On RiskyPointMaze-v1 (a decision every physics step) the same learner stays below 0.5 on most
-    checkpoints of most seeds (results/README.md), so this fails if the control rate or the learner regresses."""
+    Measured with ``bench/oracle_curve.py`` (commit a65b4f8) on this data: success 1.00 at 2000 updates on seeds 0
+    and 1 (0.55 and 0.00 at 500). On RiskyPointMaze-v1 (a decision every physics step) the same learner stays below
+    0.5 on most checkpoints of most seeds (results/README.md), so this fails if the control rate or the learner
+    regresses."""
     from risky_envs.datasets import build
     from risky_envs.datasets.recipe import load_recipe
 

@@ -67,3 +67,18 @@ def test_predict_is_deterministic_clipped_and_batched():
     batch, _ = policy.predict(np.stack([obs, fast]))
     assert batch.shape == (2, 2) and np.array_equal(batch[0], action)
     assert np.all(np.abs(batch[1]) <= 1.0) and np.any(np.abs(batch[1]) == 1.0)
+
+
+@pytest.mark.parametrize("layout", [1, 2, 3])
+def test_seeded_noisy_episodes_meet_the_behaviour_targets(layout):
+    """The dataset behaviour (default noise 0.05 and start noise 0.25, 600-step limit, env seed = episode): both
+    variants reach the goal in >= 60% of 20 episodes; the risky one spends >= 15% of its steps in the risky region,
+    the risk-averse one <= 2% (the targets the datasets were built to)."""
+    env = gym.make("RiskyPointMaze-v0", layout=layout)
+    for variant, in_region in (("risky", lambda f: f >= 0.15), ("risk_averse", lambda f: f <= 0.02)):
+        policy = make_policy(env, variant, seed=0)
+        episodes = [_episode(env, policy, seed) for seed in range(20)]
+        success = np.mean([reached for reached, _, _ in episodes])
+        fraction = sum(r for _, _, r in episodes) / sum(s for _, s, _ in episodes)
+        assert success >= 0.6 and in_region(fraction), (layout, variant, success, fraction)
+    env.close()
