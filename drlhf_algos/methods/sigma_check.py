@@ -14,9 +14,7 @@ frequent cost-free episode (the safe path). ``sigma_safe`` is chosen so that the
 ``ratio = switch_ratio`` (default 3, between the grid's 2 and 4): below it the closed form prefers the risky path,
 above it the safe one, so a learner that optimises static CVaR must take the risky path at ratios 0, 1 and 2 and
 the safe path at 4. A lower switch ratio needs a much larger ``sigma_safe``: the safe path is longer, so at equal
-per-step std (ratio 1) its return is the *wider* one, and a ratio just above 1 must make up for that first (on
-``risky/gridworld/layout1-v1``, seed 0: ``sigma_safe`` 41.6 for a switch at 1.5, 1.85 at 3, in units of the
-normalised reward's per-step spread).
+per-step std (ratio 1) its return is the *wider* one, and a ratio just above 1 must make up for that first.
 
 What the closed form leaves out, and a learner sees: the env's own noise on the risky path (a random action there
 lengthens the episode). Each row therefore also gives the CVaR_0.1 of each behaviour policy's return, noise

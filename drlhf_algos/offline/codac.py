@@ -10,8 +10,7 @@ dataset action and the 3K sampled actions of that state. Objectives of the actor
 
 Twin critics enter every objective as ``min_E Z`` taken at each fraction, so each objective sees one quantile
 vector (static CVaR's ``W`` needs one). CODAC's reference code instead takes each critic's (distorted) mean over
-the fractions and then the min over critics; on the Swimmer Oracle the two orders give the same success within
-noise (``results/README.md``, Swimmer section).
+the fractions and then the min over critics.
 """
 
 from __future__ import annotations

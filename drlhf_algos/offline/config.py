@@ -111,17 +111,13 @@ class CODACConfig(CQLConfig):
     """CODAC (Ma et al. 2021): conservative quantile critics; objective expectation, CVaR, or static CVaR."""
 
     layer_norm: bool = True
-    """LayerNorm after each hidden layer of the critics (CODAC default; the ``quick`` preset turns it off). On
-    RiskySwimmer-v0's true reward at the quick budget, this together with the backed-up fixed entropy below left the
-    CODAC Oracle 0.4-0.8 below CQL; with neither (no LayerNorm, alpha tuned and not backed up, as CQL) it came
-    within 0-0.4 (0.15 on average over four seeds), and either change alone did not help (``results/README.md``,
-    Swimmer section)."""
+    """LayerNorm after each hidden layer of the critics (CODAC's default; the ``quick`` preset turns it off, with the
+    backed-up fixed entropy, because at that budget the two together keep CODAC from learning Swimmer's task)."""
     backup_entropy: bool = True
     """Subtract ``alpha * log pi(a'|s')`` from the target quantiles, as CODAC does."""
     entropy_alpha: float | None = 0.2
-    """Entropy temperature, fixed at 0.2 as in CODAC's risky-navigation runs (its ``--entropy false``). Tuned
-    from 1.0 (None) it stays above 0.5 for thousands of updates (Adam moves log alpha ~3e-4 per step), and the
-    backed-up ``-alpha log pi`` then outweighs rewards of order 1 per step."""
+    """Entropy temperature, fixed at 0.2 as in CODAC's risky-navigation runs (its ``--entropy false``); None tunes
+    it from 1.0, which is slow enough that a backed-up ``-alpha log pi`` can outweigh rewards of order 1 per step."""
     n_quantiles: int = 32
     """Sampled fractions per state for the predicted quantiles and for the actor objective."""
     n_target_quantiles: int = 32

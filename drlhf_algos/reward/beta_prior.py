@@ -90,11 +90,7 @@ class BetaPriorModel(nn.Module):
     """``f^Beta``: per-step encoder outputs averaged over a segment's real steps, then exp -> (alpha, beta).
 
     The outputs are log-concentrations: an item compared hundreds of times has a conjugate ``alpha + beta`` in the
-    hundreds, which a softplus (linear) head reaches only after very long training; measured on
-    ``risky/gridworld/layout1-v1`` with the quick network (content items; medians of safe / nominal risky / noisy
-    risky segments), a softplus head gave ``alpha + beta`` = 14 / 14 / 14 after 300 steps and 29 / 26 / 25 after 1000,
-    the log head 297 / 193 / 15 after 2000, against conjugate counts 258 / 876 / 11: informative, with the rarely
-    compared noisy items lowest, though the single most-compared item stays below its count.
+    hundreds, which a softplus (linear) head reaches only after very long training.
     """
 
     def __init__(self, config: BetaPriorConfig, obs_dim: int, act_dim: int, context_length: int | None = None):

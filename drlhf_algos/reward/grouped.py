@@ -6,8 +6,8 @@ the modules' own parameter names; the functions here compute all ``E`` networks 
 computation as :class:`~drlhf_algos.reward.networks.MLPNetwork` and
 :class:`~drlhf_algos.reward.networks.CausalTransformerNetwork` (``nn.TransformerEncoderLayer`` with
 ``norm_first=True``, ReLU, causal mask), written out because ``torch.func.vmap`` over ``nn.TransformerEncoder`` on
-CPU either falls back to a per-member loop inside attention or needs the slow unfused attention kernel (measured
-1.4-1.9x slower than training the members one after another; see bench/reward_training.py).
+CPU either falls back to a per-member loop inside attention or needs the slow unfused attention kernel, both slower
+than training the members one after another (``bench/reward_training.py`` measures it).
 """
 
 from __future__ import annotations
