@@ -138,6 +138,8 @@ class LearningCurve:
     """Mean episodic reward there."""
     violations_mean: list[float]
     """Mean episodic violations there."""
+    success_rate: list[float] | None = None
+    """Fraction of the episodes reaching the goal there, where the env reports ``info["success"]``."""
 
 
 @dataclass(frozen=True)
@@ -162,6 +164,8 @@ class RunExtras:
     """Learning curve (``curves_*.png``)."""
     trajectories: list[list[list[float]]] | None = None
     """``[x, y]`` points of evaluated episodes, one list per episode (``trajectories_*.png``)."""
+    failed_ends: list[list[float]] | None = None
+    """``[x, y]`` where each evaluated episode that did not reach the goal ended (where the env reports success)."""
     reward_map: RewardMap | None = None
     """Learned reward per discrete state (``reward_map_*.png``)."""
     geometry: dict | None = None

@@ -70,6 +70,7 @@ class PaperMethod:
         extras = RunExtras(
             curve=LearningCurve(**curve.points),
             trajectories=paths.paths,
+            failed_ends=paths.failed_ends(done.evaluation.episode_successes),
             reward_map=None if rewards.labels is None else reward_map(data, rewards.labels.mean, rewards.labels.std),
             geometry=geometry,
             stage_seconds=report_stages(done.seconds),
@@ -120,6 +121,9 @@ class _Curve:
         self.points["update"].append(step)
         self.points["reward_mean"].append(float(np.mean(result.episode_rewards)))
         self.points["violations_mean"].append(float(np.mean(result.episode_violations)))
+        successes = result.episode_successes  # kept where the env reports it and every earlier point has it
+        if successes is not None and len(self.points.get("success_rate", [])) == len(self.points["update"]) - 1:
+            self.points.setdefault("success_rate", []).append(float(np.mean(successes)))
         write_json_atomic(self.path, self.points)
 
 

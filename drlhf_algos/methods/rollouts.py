@@ -24,15 +24,25 @@ def _position(obs: np.ndarray, geometry: dict | None) -> list[float]:
 
 class PathRecorder:
     """An ``on_step`` hook for :func:`drlhf_algos.evaluate` keeping the (x, y) path of the first ``n`` episodes
-    (cell centres on grids, the first two observation dims elsewhere): the paths are of evaluated episodes."""
+    (cell centres on grids, the first two observation dims elsewhere) and where every episode ended."""
 
     def __init__(self, n: int, geometry: dict | None):
         self.paths: list[list[list[float]]] = [[] for _ in range(n)]
+        self.ends: dict[int, list[float]] = {}
         self.geometry = geometry
 
     def __call__(self, episode: int, obs, info: dict) -> None:
+        position = _position(np.asarray(obs), self.geometry)
+        self.ends[episode] = position
         if episode < len(self.paths):
-            self.paths[episode].append(_position(np.asarray(obs), self.geometry))
+            self.paths[episode].append(position)
+
+    def failed_ends(self, successes) -> list[list[float]] | None:
+        """Where the episodes that did not reach the goal ended, in episode order; None where the env reports no
+        success."""
+        if successes is None:
+            return None
+        return [self.ends[e] for e in sorted(self.ends) if not successes[e]]
 
 
 def reward_map(data: PreferenceData, mean: np.ndarray, std: np.ndarray) -> RewardMap | None:
