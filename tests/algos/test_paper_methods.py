@@ -18,15 +18,9 @@ DATASET = "risky/gridworld-layout1-tiny-v0"
 
 
 @pytest.fixture(scope="module")
-def minari_root(tmp_path_factory):
-    """A Minari root holding the tiny Gridworld dataset, built once from its recipe."""
-    from risky_envs.datasets.builder import build
-
-    root = tmp_path_factory.mktemp("minari")
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setenv("MINARI_DATASETS_PATH", str(root))
-        build(DATASET)
-    return root
+def minari_root(tiny_gridworld_root):
+    """A Minari root holding the tiny Gridworld dataset."""
+    return tiny_gridworld_root
 
 
 def _spec(method, seed=0, **overrides):

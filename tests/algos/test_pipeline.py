@@ -17,14 +17,8 @@ STAGES = ["fit_reward", "relabel", "normalise", "dataset", "learner", "train", "
 
 
 @pytest.fixture(scope="module")
-def minari_root(tmp_path_factory):
-    from risky_envs.datasets.builder import build
-
-    root = tmp_path_factory.mktemp("minari")
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setenv("MINARI_DATASETS_PATH", str(root))
-        build(DATASET)
-    return root
+def minari_root(tiny_gridworld_root):
+    return tiny_gridworld_root
 
 
 def test_the_stages_by_hand_give_the_run_pipeline_gives(minari_root, monkeypatch):
