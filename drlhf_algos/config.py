@@ -19,11 +19,20 @@ import typing
 from collections.abc import Iterable, Mapping
 from typing import Any
 
-__all__ = ["PRESETS", "apply_overrides", "from_plain", "leaf_paths", "parse_overrides", "to_plain"]
+__all__ = ["PRESETS", "added_field", "apply_overrides", "from_plain", "leaf_paths", "parse_overrides", "to_plain"]
 
 PRESETS = ("quick", "paper", "micro")
 """Budget presets: ``quick`` (a 2-core CPU, minutes per run), ``paper`` (Appendix B), ``micro`` (tests). Every
 preset table (:mod:`drlhf_algos.methods.presets`) and the CLI's ``--preset`` choices read this tuple."""
+
+
+_ADDED = "added_after_runs_were_keyed"
+
+
+def added_field(default):
+    """A config field added after runs were keyed: :func:`to_plain` leaves it out while it holds ``default``, so a
+    run that does not set it keeps its run key (and :func:`from_plain` restores the default)."""
+    return dataclasses.field(default=default, metadata={_ADDED: True})
 
 
 def parse_overrides(items: Iterable[str]) -> dict[str, Any]:
@@ -101,10 +110,14 @@ def apply_overrides(config, overrides: Mapping[str, Any], owner: str = "the meth
 
 
 def to_plain(config) -> Any:
-    """JSON-plain data of a config tree; nested dataclasses carry their class name under ``"class"``."""
+    """JSON-plain data of a config tree; nested dataclasses carry their class name under ``"class"``, and fields
+    made with :func:`added_field` appear only where they differ from their default."""
     if dataclasses.is_dataclass(config):
         out = {"class": type(config).__name__}
-        out.update({f.name: to_plain(getattr(config, f.name)) for f in dataclasses.fields(config)})
+        for f in dataclasses.fields(config):
+            value = getattr(config, f.name)
+            if not (f.metadata.get(_ADDED) and value == f.default):
+                out[f.name] = to_plain(value)
         return out
     if isinstance(config, tuple | list):
         return [to_plain(v) for v in config]

@@ -140,6 +140,8 @@ class LearningCurve:
     """Mean episodic violations there."""
     success_rate: list[float] | None = None
     """Fraction of the episodes reaching the goal there, where the env reports ``info["success"]``."""
+    losses: dict[str, list[float]] | None = None
+    """The offline update's loss terms and multipliers there (``critic_td_loss``, ``actor_loss``, ...)."""
 
 
 @dataclass(frozen=True)

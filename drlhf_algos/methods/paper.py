@@ -121,9 +121,14 @@ class _Curve:
         self.points["update"].append(step)
         self.points["reward_mean"].append(float(np.mean(result.episode_rewards)))
         self.points["violations_mean"].append(float(np.mean(result.episode_violations)))
-        successes = result.episode_successes  # kept where the env reports it and every earlier point has it
-        if successes is not None and len(self.points.get("success_rate", [])) == len(self.points["update"]) - 1:
+        earlier = len(self.points["update"]) - 1  # optional series are kept where every earlier point has them
+        successes = result.episode_successes
+        if successes is not None and len(self.points.get("success_rate", [])) == earlier:
             self.points.setdefault("success_rate", []).append(float(np.mean(successes)))
+        losses = self.points.setdefault("losses", {}) if earlier == 0 or "losses" in self.points else {}
+        for name, value in metrics.items():
+            if len(losses.get(name, [])) == earlier:
+                losses.setdefault(name, []).append(float(value))
         write_json_atomic(self.path, self.points)
 
 

@@ -56,6 +56,7 @@ class ContinuousActorCritic:
         self.config, self.critic, self.actor = config, critic, actor
         self.scaler = scaler.to(self.device) if scaler is not None else None
         self.target_critic = copy.deepcopy(critic).requires_grad_(False)
+        self.target_actor = copy.deepcopy(actor).requires_grad_(False) if config.target_actor else None
         self.critic_optimizer = adam(critic.parameters(), config.critic_lr)
         self.actor_optimizer = adam(actor.parameters(), config.actor_lr)
         act_dim = actor.spec["act_dim"]
@@ -95,6 +96,8 @@ class ContinuousActorCritic:
         self.actor_optimizer.step()
         self.temperature.update(log_prob)
         soft_update_(self.target_critic, self.critic, self.config.tau)
+        if self.target_actor is not None:
+            soft_update_(self.target_actor, self.actor, self.config.tau)
         multiplier = self.lagrange.value if self.lagrange else torch.ones((), device=self.device)
         return [td_loss.detach(), penalty.detach().mean(), actor_loss.detach(), self.temperature.value, multiplier]
 
@@ -138,11 +141,14 @@ class ContinuousActorCritic:
         scale, offset = self.actor.scale, self.actor.offset
         uniform = (2 * torch.rand(batch, k, actions.shape[-1], device=self.device) - 1) * scale + offset
         log_uniform = torch.full((batch, k), self.uniform_log_density, device=self.device)
+        next_action, next_log_prob = actions[1, :, 0], log_prob[1, :, 0]
+        if self.target_actor is not None:
+            next_action, next_log_prob = self.target_actor(ctx.next)
         return PolicySamples(
             ood_actions=torch.cat([uniform, actions[0], actions[1]], dim=1),
             log_density=torch.cat([log_uniform, log_prob[0], log_prob[1]], dim=1),
-            next_action=actions[1, :, 0],
-            next_log_prob=log_prob[1, :, 0],
+            next_action=next_action,
+            next_log_prob=next_log_prob,
         )
 
     @staticmethod
@@ -173,6 +179,8 @@ class ContinuousActorCritic:
         }
         if self.lagrange:
             state["lagrange"] = self.lagrange.state_dict()
+        if self.target_actor is not None:
+            state["target_actor"] = self.target_actor.state_dict()
         return state
 
     def load_state_dict(self, state: dict) -> None:
@@ -180,3 +188,5 @@ class ContinuousActorCritic:
             getattr(self, name).load_state_dict(state[name])
         if self.lagrange:
             self.lagrange.load_state_dict(state["lagrange"])
+        if self.target_actor is not None:
+            self.target_actor.load_state_dict(state["target_actor"])

@@ -81,5 +81,8 @@ class CODAC(ContinuousActorCritic):
             taus = cvar_fractions(shape, self.config.cvar_alpha, self.device)
         else:
             taus = torch.rand(shape, device=self.device)
-        z = self.critic(self.critic_inputs(ctx_now, actions), taus).amin(0)  # (B, N)
+        z = self.critic(self.critic_inputs(ctx_now, actions), taus)  # (E, B, N)
+        if self.config.score_order == "mean_then_min":
+            return z.mean(-1).amin(0)
+        z = z.amin(0)  # (B, N)
         return tie_broken_score(z, threshold) if threshold is not None else z.mean(-1)

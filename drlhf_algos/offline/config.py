@@ -20,6 +20,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
+from drlhf_algos.config import added_field
+
 Objective = Literal["expectation", "cvar", "static_cvar"]
 
 
@@ -77,6 +79,10 @@ class CQLConfig:
     bf16_matmuls: bool = False
     """Run the networks' matmuls in bfloat16 under ``torch.autocast`` (CPUs with AMX, GPU tensor cores); network
     outputs, losses, targets, weights and optimiser state stay float32. About 3 significant digits per output."""
+    target_actor: bool = added_field(False)
+    """Draw the TD target's next action from a Polyak-averaged copy of the actor (rate ``tau``), as CODAC's
+    reference code does, instead of the current actor; the penalty's sampled actions stay the current actor's
+    (continuous actions only)."""
 
     def __post_init__(self):
         _check_positive(
@@ -135,6 +141,10 @@ class CODACConfig(CQLConfig):
     side (``threshold_range_from_data``)."""
     n_threshold_candidates: int = 64
     """Grid size over ``threshold_range`` searched for the initial threshold at an episode's first step."""
+    score_order: str = added_field("min_then_mean")
+    """How twin critics enter the actor's score: ``"min_then_mean"`` (the min over critics at each fraction, then
+    the mean: one quantile vector, which static CVaR needs) or ``"mean_then_min"`` (each critic's mean over the
+    fractions, then the min, as CODAC's reference code; ``expectation`` and ``cvar`` only)."""
 
     def __post_init__(self):
         super().__post_init__()
@@ -142,6 +152,10 @@ class CODACConfig(CQLConfig):
         _check_range(self, "cvar_alpha", 0.0, 1.0)
         if self.objective not in ("expectation", "cvar", "static_cvar"):
             raise ValueError(f"objective must be expectation, cvar or static_cvar, got {self.objective!r}")
+        if self.score_order not in ("min_then_mean", "mean_then_min"):
+            raise ValueError(f"score_order must be min_then_mean or mean_then_min, got {self.score_order!r}")
+        if self.score_order == "mean_then_min" and self.objective == "static_cvar":
+            raise ValueError("score_order='mean_then_min' needs one quantile vector per action: not for static_cvar")
         if self.threshold_range is not None and not self.threshold_range[0] < self.threshold_range[1]:
             raise ValueError(f"threshold_range must be (low, high) with low < high, got {self.threshold_range}")
 

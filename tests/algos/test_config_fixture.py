@@ -17,6 +17,9 @@ from drlhf_algos.cli import main
 
 FIXTURES = Path(__file__).parent / "fixtures"
 PRESET_NAMES = ("quick", "paper", "micro")
+ADDED = {"offline.target_actor=False", "offline.score_order='min_then_mean'"}
+"""Fields added since the fixture was written (``drlhf_algos.config.added_field``), at their defaults: printed by
+``drlhf methods --config`` but left out of the resolved plain form, so the run keys stay."""
 
 
 def _load(name: str):
@@ -32,7 +35,9 @@ def test_resolved_configs_match_the_fixture_field_for_field(method):
         out = io.StringIO()
         with contextlib.redirect_stdout(out):
             main(["methods", "--config", method, "--preset", preset])
-        assert out.getvalue().splitlines() == lines[preset], (method, preset)
+        printed = out.getvalue().splitlines()
+        assert [line for line in printed if line not in ADDED] == lines[preset], (method, preset)
+        assert "offline.target_actor=False" in printed
 
 
 def test_committed_run_keys_are_unchanged():

@@ -66,5 +66,7 @@ def test_a_paper_method_through_the_harness_is_the_pipeline_call(minari_root, tm
     curve, successes = stored["extra"]["curve"], stored["episode_successes"]
     assert len(curve["success_rate"]) == len(curve["update"]) == config.evaluation.curve_points
     assert all(0.0 <= rate <= 1.0 for rate in curve["success_rate"])
+    assert {"critic_td_loss", "conservative_penalty"} <= set(curve["losses"])
+    assert all(len(trace) == len(curve["update"]) for trace in curve["losses"].values())
     ends = stored["extra"]["failed_ends"]  # one [x, y] cell centre per episode that did not reach the goal
     assert len(ends) == successes.count(False) and all(len(end) == 2 for end in ends)
