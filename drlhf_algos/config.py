@@ -160,6 +160,8 @@ def from_plain(cls: type, data: Mapping, path: str = "config"):
     """The config tree of class ``cls`` whose :func:`to_plain` form is ``data``: the inverse of :func:`to_plain`
     (classes by name from the fields' type hints, lists back to tuples where the field holds a tuple). Fields
     ``data`` leaves out keep their defaults; a name the class lacks is an error naming the path."""
+    if data.get("class", cls.__name__) != cls.__name__:
+        raise ValueError(f"{path}: stored as a {data['class']}, read as a {cls.__name__}")
     fields = {f.name for f in dataclasses.fields(cls)}
     unknown = sorted(set(data) - fields - {"class"})
     if unknown:

@@ -29,6 +29,8 @@ def test_from_plain_names_an_unknown_field_and_class():
     plain = to_plain(method_config("RLHF", "micro"))
     with pytest.raises(ValueError, match=r"config.offline: CQLConfig has no field\(s\) \['hiden'\]"):
         from_plain(MethodConfig, {**plain, "offline": {**plain["offline"], "hiden": [8]}})
+    with pytest.raises(ValueError, match=r"config: stored as a MethodConfig, read as a CQLConfig"):
+        from_plain(CQLConfig, plain)
     with pytest.raises(ValueError, match=r"config.offline: class 'SACConfig' is not one of \['CODACConfig', 'CQL"):
         from_plain(MethodConfig, {**plain, "offline": {**plain["offline"], "class": "SACConfig"}})
 
