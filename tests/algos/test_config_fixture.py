@@ -1,5 +1,8 @@
 """The resolved config of every registered method at every preset, and the run key of every committed results/
-run, are pinned by fixtures written before the config and pipeline moved: a refactor must leave them identical."""
+run, are pinned by fixtures written before the config and pipeline moved: a refactor must leave them identical.
+
+A change that means to alter configs or keys (a new key ingredient, a preset edit) rewrites the fixtures with
+``python tests/algos/test_config_fixture.py`` and says so: the runs' specs stay, their keys and configs are redone."""
 
 from __future__ import annotations
 
@@ -36,7 +39,7 @@ def test_resolved_configs_match_the_fixture_field_for_field(method):
         with contextlib.redirect_stdout(out):
             main(["methods", "--config", method, "--preset", preset])
         printed = out.getvalue().splitlines()
-        assert [line for line in printed if line not in ADDED] == lines[preset], (method, preset)
+        assert [x for x in printed if x not in ADDED] == [x for x in lines[preset] if x not in ADDED], (method, preset)
         assert "offline.target_actor=False" in printed
 
 
@@ -47,3 +50,26 @@ def test_committed_run_keys_are_unchanged():
         spec = run["spec"]
         _, _, plain = resolve_config(spec["method"], spec["preset"], spec["overrides"])
         assert RunSpec.from_dict({**spec, "config": plain}).key() == run["key"], (run["study"], spec)
+
+
+def _rewrite_fixtures() -> None:
+    configs = {m: {p: resolve_config(m, p, {})[2] for p in PRESET_NAMES} for m in REGISTRY}
+    (FIXTURES / "resolved_configs.json").write_text(json.dumps(configs, indent=1, sort_keys=True) + "\n")
+    lines = {}
+    for method in REGISTRY:
+        for preset in PRESET_NAMES:
+            out = io.StringIO()
+            with contextlib.redirect_stdout(out):
+                main(["methods", "--config", method, "--preset", preset])
+            lines.setdefault(method, {})[preset] = out.getvalue().splitlines()
+    (FIXTURES / "method_config_lines.json").write_text(json.dumps(lines, indent=1, sort_keys=True) + "\n")
+    runs = _load("run_keys.json")
+    for run in runs:
+        spec = run["spec"]
+        plain = resolve_config(spec["method"], spec["preset"], spec["overrides"])[2]
+        run["key"] = RunSpec.from_dict({**spec, "config": plain}).key()
+    (FIXTURES / "run_keys.json").write_text(json.dumps(runs, sort_keys=True, separators=(",", ":")) + "\n")
+
+
+if __name__ == "__main__":
+    _rewrite_fixtures()
