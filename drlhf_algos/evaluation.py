@@ -10,6 +10,11 @@ torch's generator is seeded with the same number, so every episode is the same w
 get ``reset()`` at each episode start if they have it, and ``observe_reward(r)`` after each step if they have it
 (the static-CVaR policy's threshold update). Where the env reports ``info["success"]``, each episode's last value
 is kept and the result carries a success rate.
+
+An action the env refuses (the risky envs refuse non-finite actions, and on the Gridworld non-integral or
+out-of-range ones, in their own ``step``), and a non-finite action for a continuous action space of any env,
+stop the evaluation with an :class:`InvalidActionError` naming the policy, the episode and the step: a policy that
+outputs NaN must not be scored (MuJoCo runs NaN as zero control, which looks like the safest policy).
 """
 
 from __future__ import annotations
@@ -35,6 +40,28 @@ class EpisodeRecord(NamedTuple):
     """Steps."""
     success: bool | None
     """``info["success"]`` of the last step, or None when the env does not report it."""
+
+
+class InvalidActionError(ValueError):
+    """A policy produced an action the env cannot take; the message names the policy, episode, step and value."""
+
+
+def policy_name(policy) -> str:
+    """``module:QualName`` of a policy's class: how errors name it."""
+    return f"{type(policy).__module__}:{type(policy).__qualname__}"
+
+
+def _step(policy, env: gym.Env, action, episode: int, step: int):
+    """``env.step(action)``, with a refused or non-finite action reported as the policy's."""
+    where = f"policy {policy_name(policy)} at step {step} of evaluation episode {episode}"
+    if isinstance(env.action_space, gym.spaces.Box):
+        values = np.asarray(action, dtype=np.float64) if np.asarray(action).dtype.kind in "biuf" else None
+        if values is None or not np.isfinite(values).all():
+            raise InvalidActionError(f"{where}: non-finite action {action!r:.80}")
+    try:
+        return env.step(action)
+    except (ValueError, TypeError) as err:
+        raise InvalidActionError(f"{where}: {err}") from err
 
 
 StepHook = Callable[[int, Any, dict], None]
@@ -125,7 +152,7 @@ def run_episode(
     total_reward, violations, steps, start, done = 0.0, 0.0, 0, True, False
     while not done:
         action, _ = policy.predict(obs, episode_start=np.array([start]), deterministic=deterministic)
-        obs, reward, terminated, truncated, info = env.step(action)
+        obs, reward, terminated, truncated, info = _step(policy, env, action, index, steps)
         if hasattr(policy, "observe_reward"):
             policy.observe_reward(reward)
         if on_step is not None:

@@ -14,7 +14,7 @@ import math
 import mujoco
 import numpy as np
 
-from risky_envs._validation import check_point, check_range
+from risky_envs._validation import check_box_action, check_point, check_range
 
 REGION_RGBA = (0.9, 0.1, 0.1, 0.6)
 GOAL_RGBA = (0.1, 0.8, 0.2, 0.8)
@@ -133,6 +133,7 @@ class RiskyNavigationMixin:
         return distance < self._goal_radius
 
     def step(self, action):
+        check_box_action(self, action, self.model.nu)
         qpos = self.data.qpos
         noisy = self._noise_std > 0.0 and self._in_region(float(qpos[0]), float(qpos[1]))
         self.do_simulation(action, self.frame_skip)

@@ -8,7 +8,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from risky_envs._validation import check_choice, check_int, check_range
+from risky_envs._validation import check_choice, check_discrete_action, check_int, check_range
 from risky_envs.maps import GOAL, MAP_SETS, MOVES, RISKY, START, WALL, Layout
 
 OBSERVATION_MODES = ("discrete", "onehot", "coords")
@@ -255,9 +255,7 @@ class RiskyGridworldEnv(gym.Env):
         return self.cell_index((row, col))
 
     def step(self, action):
-        chosen = int(action)
-        if not 0 <= chosen < 4:
-            raise ValueError(f"action must be in {{0, 1, 2, 3}}, got {action!r}")
+        chosen = check_discrete_action(self, action, len(MOVES))
         cell = self._cell
         random_action = self._risky[cell] and self.np_random.random() < self.random_action_prob
         executed = int(self.np_random.integers(4)) if random_action else chosen

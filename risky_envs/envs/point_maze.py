@@ -17,7 +17,7 @@ from gymnasium_robotics.envs.maze.maps import RESET as MAZE_RESET
 from gymnasium_robotics.envs.maze.maze_v4 import MazeEnv
 from gymnasium_robotics.envs.maze.point_maze import PointMazeEnv
 
-from risky_envs._validation import check_choice, check_int, check_range
+from risky_envs._validation import check_box_action, check_choice, check_int, check_range
 from risky_envs.maps import FREE, GOAL, MAP_SETS, RISKY, START, WALL, Layout
 
 REWARD_TYPES = ("sparse", "dense")
@@ -330,6 +330,7 @@ class RiskyPointMazeEnv(PointMazeEnv, _MazeWithRiskyTiles):
         return row, col
 
     def step(self, action):
+        check_box_action(self, action, 2)
         # The action is held for frame_skip physics steps; the episode ends at the first one that reaches the goal.
         for _ in range(self.frame_skip):
             obs = self._physics_step(action)
