@@ -21,6 +21,7 @@ import pathlib
 import numpy as np
 
 from drlhf_algos.preferences.data import PreferenceData, PreferenceDataError, PrivilegedSignals
+from drlhf_algos.preferences.integrity import dataset_folder, verify_folder
 
 __all__ = ["PREFERENCE_COLUMNS", "PREFERENCE_SCHEMA_VERSION", "from_minari", "read_preference_table"]
 
@@ -133,18 +134,28 @@ def _read_episodes(dataset, ids: np.ndarray) -> dict[str, np.ndarray]:
     }
 
 
-def from_minari(dataset) -> PreferenceData:
+def from_minari(dataset, verify: bool = False) -> PreferenceData:
     """Preference data from a Minari dataset id or ``MinariDataset`` with a schema-1 preference table.
 
-    Checks the table's sha256 against the metadata, the header, every field's type, episode ids, segment bounds
-    and labels. True rewards and ``infos["cost"]`` (per step; Minari stores T+1 infos, the reset one is dropped)
-    go to ``privileged`` and are NOT for preference-only methods.
+    Checks the files against the checksums recorded at install (:mod:`~drlhf_algos.preferences.integrity`;
+    ``verify`` hashes every file again, not only those whose size or mtime changed), the table's sha256 against
+    the metadata, the header, every field's type, episode ids, segment bounds and labels. True rewards and
+    ``infos["cost"]`` (per step; Minari stores T+1 infos, the reset one is dropped) go to ``privileged`` and are
+    NOT for preference-only methods.
     """
     import minari
     from gymnasium import spaces
 
     if isinstance(dataset, str):
+        if dataset_folder(dataset) is None:
+            raise PreferenceDataError(
+                f"dataset {dataset!r} is not installed under Minari's root ($MINARI_DATASETS_PATH): "
+                f"`risky-envs datasets build {dataset}` or `risky-envs datasets download {dataset}` installs it"
+            )
+        verify_folder(dataset_folder(dataset), dataset, full=verify)
         dataset = minari.load_dataset(dataset)
+    else:
+        verify_folder(pathlib.Path(dataset.storage.data_path).parent, dataset.id, full=verify)
     metadata = dataset.storage.metadata
     file_name, expected_sha, annotators = _preference_metadata(metadata, dataset.id)
     path = pathlib.Path(dataset.storage.data_path) / file_name

@@ -67,7 +67,7 @@ def _download(args) -> int:
 def _info(args) -> int:
     from risky_envs.datasets.summary import format_summary, summarize
 
-    summary = summarize(args.dataset_id)
+    summary = summarize(args.dataset_id, verify=args.verify)
     print(json.dumps(summary, indent=2) if args.json else format_summary(summary))
     return 0
 
@@ -75,26 +75,59 @@ def _info(args) -> int:
 def _export(args) -> int:
     from risky_envs.datasets.export import export
 
-    result = export(args.dataset_id, args.out, args.format)
+    result = export(args.dataset_id, args.out, args.format, verify=args.verify)
     print(f"wrote {result['queries']} queries ({result['dropped']} left out) to {result['folder']}")
     for path in result["files"]:
         print(path)
     return 0
 
 
+def _checked_entry(dataset_id: str, pinned: dict | None, force: bool) -> dict:
+    """The manifest entry of an installed dataset whose files match their install record and, unless ``force``,
+    the pinned entry (re-pinning other bytes over a pin would hide a corruption or a changed build)."""
+    from risky_envs.datasets import install, integrity, manifest
+    from risky_envs.datasets.reader import installed_folder
+
+    try:
+        folder = installed_folder(dataset_id, verify=True)
+    except integrity.IntegrityError:
+        if not force:
+            raise
+        folder = install.dataset_dir(dataset_id)
+        integrity.record(folder)  # --force: the bytes as they are now become the install record
+    entry = manifest.entry_for(folder)
+    if pinned is not None and not force and pinned.get("files") != entry["files"]:
+        files = {*pinned["files"], *entry["files"]}
+        changed = sorted(rel for rel in files if pinned["files"].get(rel) != entry["files"].get(rel))
+        raise ValueError(
+            f"{dataset_id}: the installed {', '.join(changed)} differ from the pinned checksums; pass --force to "
+            "re-pin them (a rebuild on another library stack gives other bytes: see the warning above)"
+        )
+    return entry
+
+
 def _checksum(args) -> int:
-    from risky_envs.datasets import install, manifest
+    from risky_envs.datasets import manifest
     from risky_envs.datasets.downloader import pinned_manifest_path
 
-    path = Path(args.manifest) if args.manifest else pinned_manifest_path()
+    path = Path(args.manifest) if isinstance(args.manifest, str) else pinned_manifest_path()
     for dataset_id in args.dataset_ids:
-        if not install.is_installed(dataset_id):
-            raise FileNotFoundError(f"{dataset_id} is not installed (build or download it first)")
-        _warn_if_other_stack(dataset_id, args.manifest, " Pinning now records the installed versions instead.")
-        entry = manifest.entry_for(install.dataset_dir(dataset_id))
+        then = " Pinning now records the installed versions instead." if args.manifest else ""
+        _warn_if_other_stack(dataset_id, str(path), then)
+        pinned = manifest.read_manifest(path)["datasets"].get(dataset_id)
+        entry = _checked_entry(dataset_id, pinned, args.force)
+        if not args.manifest:
+            state = "unpinned" if pinned is None else ("matches" if pinned["files"] == entry["files"] else "differs")
+            print(f"{dataset_id}: content {entry['content_sha256']} ({state} in {path}; --manifest to pin)")
+            for rel, info in entry["files"].items():
+                print(f"  {rel}  {info['size']} bytes  sha256 {info['sha256']}")
+            continue
         manifest.write_entry(path, dataset_id, entry)
         print(f"pinned {dataset_id} in {path}: content {entry['content_sha256']}")
     return 0
+
+
+_VERIFY_HELP = "hash every installed file again (default: only those whose size or mtime changed)"
 
 
 def _guarded(verb):
@@ -135,6 +168,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     info = verbs.add_parser("info", help="episodes, steps, queries, label balance, violations per policy")
     info.add_argument("dataset_id")
     info.add_argument("--json", action="store_true", help="print the summary as JSON")
+    info.add_argument("--verify", action="store_true", help=_VERIFY_HELP)
     info.set_defaults(func=_guarded(_info))
 
     export = verbs.add_parser("export", help="write the labels for Uni-RLHF or Preference Transformer")
@@ -146,9 +180,21 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         help="uni-rlhf: Uni-RLHF / Clean-Offline-RLHF file names; preference-transformer: its folder and names",
     )
     export.add_argument("--out", default=".", help="output folder (default: .)")
+    export.add_argument("--verify", action="store_true", help=_VERIFY_HELP)
     export.set_defaults(func=_guarded(_export))
 
-    checksum = verbs.add_parser("checksum", help="pin installed datasets' checksums in the manifest")
+    checksum = verbs.add_parser(
+        "checksum", help="print installed datasets' checksums and compare them with the pins; --manifest pins them"
+    )
     checksum.add_argument("dataset_ids", nargs="+", metavar="ID")
-    checksum.add_argument("--manifest", help="manifest to (re)write (default: datasets/manifest.json)")
+    checksum.add_argument(
+        "--manifest",
+        nargs="?",
+        const=True,
+        metavar="PATH",
+        help="write the checksums into this manifest (no PATH: the source tree's datasets/manifest.json)",
+    )
+    checksum.add_argument(
+        "--force", action="store_true", help="re-pin over a pin of other bytes, and accept files changed since install"
+    )
     checksum.set_defaults(func=_guarded(_checksum))

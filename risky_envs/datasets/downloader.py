@@ -25,7 +25,7 @@ import urllib.request
 import warnings
 from pathlib import Path
 
-from risky_envs.datasets import install, manifest
+from risky_envs.datasets import install, integrity, manifest
 from risky_envs.datasets.recipe import recipes_dir
 
 MIRROR_ENV_VAR = "RISKY_ENVS_MIRROR"
@@ -158,7 +158,7 @@ def _get(url: str, target: Path, size: int | None, progress: bool) -> None:
 def verify(folder: Path, entry: dict) -> None:
     """Raise :class:`DownloadError` unless ``folder`` holds exactly the entry's files with their sha256 and size."""
     expected = entry["files"]
-    present = {p.relative_to(folder).as_posix() for p in folder.rglob("*") if p.is_file()}
+    present = set(integrity.data_files(folder))
     extra = sorted(present - set(expected))
     if extra:
         raise DownloadError(f"unexpected file {extra[0]!r} in the downloaded dataset")

@@ -113,14 +113,15 @@ def _queries(dataset_id: str, data: LabelledDataset) -> tuple[int, dict[str, np.
     return length, arrays, int((~fits).sum())
 
 
-def export(dataset_id: str, out_dir: str | os.PathLike, format: str = "uni-rlhf") -> dict:
-    """Write the label files of ``format`` (see the module docstring) and the transitions under ``out_dir``.
+def export(dataset_id: str, out_dir: str | os.PathLike, format: str = "uni-rlhf", verify: bool = False) -> dict:
+    """Write the label files of ``format`` (see the module docstring) and the transitions under ``out_dir``;
+    ``verify`` hashes every installed file again first (see :func:`~risky_envs.datasets.reader.installed_folder`).
 
     Returns ``{"folder", "queries", "dropped", "files"}``.
     """
     if format not in FORMATS:
         raise ValueError(f"format: expected one of {', '.join(FORMATS)}, got {format!r}")
-    data = load_preference_dataset(dataset_id)
+    data = load_preference_dataset(dataset_id, verify=verify)
     length, arrays, dropped = _queries(dataset_id, data)
     name, q = dataset_id.replace("/", "-"), int(arrays["labels"].size)
     if format == "uni-rlhf":

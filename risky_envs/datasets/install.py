@@ -3,6 +3,7 @@
 Layout under the root (``$MINARI_DATASETS_PATH`` or ``~/.minari/datasets``)::
 
     <namespace>/<name>-vN/data/...     installed datasets (what Minari lists)
+    <namespace>/<name>-vN/.checksums.json   each file's sha256, size, mtime at install (:mod:`.integrity`)
     .staging/<slug>.<pid>.<random>/    builds and downloads in progress (hidden: Minari skips dot folders)
     .locks/<slug>.lock                 one fcntl lock file per dataset id
 
@@ -24,6 +25,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 from risky_envs._atomic import write_text_atomic
+from risky_envs.datasets import integrity
 from risky_envs.datasets.recipe import DATASET_ID_PATTERN
 
 _ENV_LOCK = threading.Lock()  # MINARI_DATASETS_PATH is process-global: one redirect at a time
@@ -90,13 +92,15 @@ def staging_dir(dataset_id: str, root: Path | None = None) -> Iterator[Path]:
 
 
 def install_staged(staged: Path, dataset_id: str, root: Path | None = None) -> Path:
-    """Rename the finished dataset folder ``staged`` to its place under the root (atomic: one rename)."""
+    """Record the checksums of the finished dataset folder ``staged``, then rename it to its place under the root
+    (atomic: one rename)."""
     root = root or datasets_root()
     target = dataset_dir(dataset_id, root)
     if target.exists():
         raise FileExistsError(f"dataset {dataset_id} is already installed at {target}")
     target.parent.mkdir(parents=True, exist_ok=True)
     _ensure_namespaces(dataset_id, root)
+    integrity.record(staged)
     os.rename(staged, target)
     return target
 

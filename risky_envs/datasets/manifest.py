@@ -18,6 +18,7 @@ from pathlib import Path, PurePosixPath
 import numpy as np
 
 from risky_envs._atomic import write_text_atomic
+from risky_envs.datasets.integrity import RECORD_FILE
 
 MANIFEST_FORMAT = 1
 LIBRARIES = ("gymnasium", "gymnasium-robotics", "mujoco", "minari", "h5py", "numpy", "risky-rlhf")
@@ -60,8 +61,9 @@ def stack_warning(dataset_id: str, entry: dict | None, installed: dict[str, str]
     packages = ", ".join(f"{name} {now} (pinned {then})" for name, (then, now) in diff.items())
     return (
         f"warning: {dataset_id} was pinned on another library stack; installed: {packages}. A rebuild here will "
-        f"likely not match the pinned checksums. `risky-envs datasets download {dataset_id}` installs the pinned "
-        f"bytes; to rebuild them, install the pinned versions (source checkout: pip install -e . -c {CONSTRAINTS})."
+        f"likely not match the pinned checksums. `risky-envs datasets download {dataset_id} --mirror URL` (or "
+        f"${{RISKY_ENVS_MIRROR}}) fetches the pinned files from a mirror that serves them and refuses any that differ; "
+        f"to rebuild them here, install the pinned versions (source checkout: pip install -e . -c {CONSTRAINTS})."
     )
 
 
@@ -82,11 +84,12 @@ def check_relpath(rel: str) -> PurePosixPath:
 
 
 def file_checksums(folder: Path) -> dict[str, dict]:
-    """``{relative posix path: {"sha256", "size"}}`` of every file under a dataset folder, sorted."""
+    """``{relative posix path: {"sha256", "size"}}`` of every file under a dataset folder (its install record
+    left out: it is local), sorted."""
     return {
         p.relative_to(folder).as_posix(): {"sha256": sha256_file(p), "size": p.stat().st_size}
         for p in sorted(folder.rglob("*"))
-        if p.is_file()
+        if p.is_file() and p.name != RECORD_FILE
     }
 
 

@@ -1,7 +1,9 @@
 """Read a preference dataset back: the Minari episodes with the preference table joined.
 
-``load_preference_dataset(ID)`` opens the Minari dataset (``minari.load_dataset`` works on it unchanged),
-checks ``preferences.csv`` against ``preference_sha256`` in the metadata, and returns a
+``load_preference_dataset(ID)`` checks the installed files against the checksums recorded at install
+(:mod:`.integrity`), opens the Minari dataset (``minari.load_dataset`` works on it unchanged), checks
+``preferences.csv`` against ``preference_sha256`` in the metadata and every row as ``drlhf_algos.from_minari``
+does (episode ids, segment bounds, one segment length, annotator ids), and returns a
 :class:`LabelledDataset` whose :meth:`~LabelledDataset.segments` gives both segments of every query as
 padded arrays with a mask, next to the labels. Flat indices follow contract 4: episodes in increasing id,
 steps in order, ``flat(e, t) = sum(len of earlier episodes) + t``.
@@ -13,11 +15,12 @@ import hashlib
 import json
 from dataclasses import dataclass
 from functools import cached_property
+from pathlib import Path
 from typing import Any, NamedTuple
 
 import numpy as np
 
-from risky_envs.datasets import table
+from risky_envs.datasets import install, integrity, table
 from risky_envs.datasets.flatten import flatten_steps
 
 
@@ -84,10 +87,52 @@ def _gather(flat_obs, flat_act, episodes, starts, lengths, length: int):
     return obs, act, mask
 
 
-def load_preference_dataset(dataset_id: str) -> LabelledDataset:
-    """Open an installed dataset and its verified preference table (raises if the table does not match)."""
+def installed_folder(dataset_id: str, verify: bool = False) -> Path:
+    """The folder of an installed dataset, its files checked against their install record (``verify``: hash
+    every file, not only those whose size or mtime changed); a clear error saying how to get it if missing."""
+    if not install.is_installed(dataset_id):
+        raise FileNotFoundError(
+            f"dataset {dataset_id} is not installed under {install.datasets_root()}: "
+            f"`risky-envs datasets build {dataset_id}` builds it from its recipe, "
+            f"`risky-envs datasets download {dataset_id} --mirror URL` installs the pinned files"
+        )
+    folder = install.dataset_dir(dataset_id)
+    integrity.verify(folder, dataset_id, full=verify)
+    return folder
+
+
+def _check_rows(path, prefs: table.PreferenceTable, lengths: np.ndarray, n_annotators: int) -> None:
+    """The row checks of ``drlhf_algos.from_minari``: a table it refuses is refused here too."""
+    if not prefs.num_queries:
+        return
+    if np.unique(prefs.length).size > 1:
+        raise ValueError(f"{path}: column length mixes segment lengths {np.unique(prefs.length).tolist()}")
+    for side in (1, 2):
+        episodes, starts = getattr(prefs, f"episode_{side}"), getattr(prefs, f"start_{side}")
+        bad = (episodes < 0) | (episodes >= len(lengths))
+        if bad.any():
+            row = int(np.argmax(bad))
+            raise ValueError(f"{path}: row {row} column episode_{side}: episode {episodes[row]} is not in the dataset")
+        steps = lengths[episodes]
+        fits = (starts >= 0) & (starts + prefs.length <= steps) | ((steps < prefs.length) & (starts == 0))
+        if not fits.all():
+            row = int(np.argmax(~fits))
+            raise ValueError(
+                f"{path}: row {row} column start_{side}: start {starts[row]} with length {prefs.length[row]} runs "
+                f"outside episode {episodes[row]} of {steps[row]} steps"
+            )
+    bad = (prefs.annotator < 0) | (prefs.annotator >= max(n_annotators, 1))
+    if n_annotators and bad.any():
+        row = int(np.argmax(bad))
+        raise ValueError(f"{path}: row {row} column annotator: id {prefs.annotator[row]} has no annotator entry")
+
+
+def load_preference_dataset(dataset_id: str, verify: bool = False) -> LabelledDataset:
+    """Open an installed dataset and its checked preference table (raises naming the file if anything does not
+    match); ``verify`` hashes every file again (see :func:`installed_folder`)."""
     import minari
 
+    installed_folder(dataset_id, verify)
     dataset = minari.load_dataset(dataset_id)
     metadata = dataset.storage.metadata
     version = metadata.get("preference_schema_version")
@@ -104,8 +149,7 @@ def load_preference_dataset(dataset_id: str) -> LabelledDataset:
     if digest != metadata["preference_sha256"]:
         raise ValueError(f"{path}: sha256 {digest} does not match the metadata's {metadata['preference_sha256']}")
     prefs = table.read_csv(path)
-    if prefs.num_queries and (
-        prefs.episode_1.max() >= dataset.total_episodes or prefs.episode_2.max() >= dataset.total_episodes
-    ):
-        raise ValueError(f"{path}: an episode id is >= the dataset's {dataset.total_episodes} episodes")
-    return LabelledDataset(dataset, prefs, json.loads(metadata["preference_annotators"]))
+    annotators = json.loads(metadata["preference_annotators"])
+    data = LabelledDataset(dataset, prefs, annotators)
+    _check_rows(path, prefs, data.episode_lengths, len(annotators))
+    return data

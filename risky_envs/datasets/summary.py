@@ -10,9 +10,10 @@ import numpy as np
 from risky_envs.datasets.reader import load_preference_dataset
 
 
-def summarize(dataset_id: str) -> dict:
-    """Counts, label balance and per-policy returns / violations (sum of ``info["cost"]`` over steps)."""
-    data = load_preference_dataset(dataset_id)
+def summarize(dataset_id: str, verify: bool = False) -> dict:
+    """Counts, label balance and per-policy returns / violations (sum of ``info["cost"]`` over steps), of a
+    dataset checked as :func:`~risky_envs.datasets.reader.load_preference_dataset` checks it."""
+    data = load_preference_dataset(dataset_id, verify=verify)
     metadata = data.dataset.storage.metadata
     episode_policy = {}
     for p in json.loads(metadata.get("behaviour_policies", "[]")):

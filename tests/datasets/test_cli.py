@@ -55,4 +55,6 @@ def test_bad_input_is_one_error_line(capsys):
     code, _, err = run(capsys, "download", "../escape-v0")
     assert code == 1 and "dataset id must look like" in err
     code, _, err = run(capsys, "info", TINY)
-    assert code == 1 and "not found locally" in err
+    assert code == 1 and f"risky-envs datasets build {TINY}" in err and "download" in err and len(err.splitlines()) == 1
+    code, _, err = run(capsys, "export", TINY, "--format", "uni-rlhf")
+    assert code == 1 and f"risky-envs datasets build {TINY}" in err and "download=True" not in err

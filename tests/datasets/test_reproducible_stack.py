@@ -54,7 +54,9 @@ def test_build_and_checksum_warn_on_another_stack(capsys, minari_root, monkeypat
     assert "download" in err
     copy = tmp_path / "manifest.json"
     copy.write_text((FIXTURES / "manifest.json").read_text())
-    assert main(["datasets", "checksum", TINY, "--manifest", str(copy)]) == 0
+    assert main(["datasets", "checksum", TINY, "--manifest", str(copy)]) == 1  # other bytes: not without --force
+    assert "data/metadata.json differ from the pinned checksums; pass --force" in capsys.readouterr().err
+    assert main(["datasets", "checksum", TINY, "--manifest", str(copy), "--force"]) == 0
     err = capsys.readouterr().err
     assert "mujoco 4.1.0 (pinned 4.0.1)" in err and "Pinning now records the installed versions" in err
     assert json.loads(copy.read_text())["datasets"][TINY]["versions"]["mujoco"] == "4.1.0"
