@@ -1,9 +1,14 @@
 """The ``drlhf`` command line: ``train`` one run, ``bench`` a matrix of envs x methods x seeds, ``report``,
-``diagnose`` a dataset's (and a reward model's) calibration."""
+``diagnose`` a dataset's (and a reward model's) calibration.
+
+Every error ends in one ``drlhf: error:`` line naming what it came from (the file, the field, the run key and
+method) and exit status 2; ``--debug`` shows the traceback instead. What can be checked before any work is:
+names, overrides and the configs they give, seeds, workers, duplicates, the results folder, the datasets."""
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 from pathlib import Path
 
@@ -14,6 +19,33 @@ from drlhf_algos.benchmark.registry import PAPER_METHODS, available_methods
 from drlhf_algos.benchmark.suite import SUITE, check_dataset_env, ensure_dataset, suite_entry
 
 DEFAULT_ENV = "RiskyGridworld-v1"  # the maps with an open risky area (README: the v1 maps)
+
+
+def _count(text: str) -> int:
+    """An argparse type: an integer >= 1 (``--workers``)."""
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {value}")
+    return value
+
+
+def _seed(text: str) -> int:
+    """An argparse type: a seed in [0, 2**32), what numpy's and torch's generators all accept."""
+    value = int(text)
+    if not 0 <= value < 2**32:
+        raise argparse.ArgumentTypeError(f"seeds must be in [0, 2**32), got {text:.30}")
+    return value
+
+
+def _check_plan(args) -> None:
+    """The checks of a run's arguments that need no dataset: duplicates and the results folder."""
+    for name, values in (("--seeds", args.seeds), ("--methods", args.methods), ("--envs", args.envs or [])):
+        repeated = sorted({str(v) for v in values if list(values).count(v) > 1})
+        if repeated:
+            raise ValueError(f"{name}: {', '.join(repeated)} given more than once (each run is made once)")
+    results = Path(args.results)
+    if results.exists() and not results.is_dir():
+        raise ValueError(f"--results {results} is a file, not a results folder")
 
 
 def _datasets(args) -> list[tuple[str | None, str]]:
@@ -27,7 +59,9 @@ def _specs(args) -> list[RunSpec]:
     """The runs asked for, checked before any work: method names, overrides per method, env names; then the
     datasets are provided and each run's env is read from its dataset's metadata."""
     from drlhf_algos.benchmark.dataset_env import dataset_env
+    from drlhf_algos.preferences import dataset_digest
 
+    _check_plan(args)
     overrides = parse_overrides(args.override)
     for method in args.methods:
         resolve_config(method, args.preset, overrides)  # a bad name or override fails here, naming the valid ones
@@ -38,9 +72,11 @@ def _specs(args) -> list[RunSpec]:
         env = dataset_env(dataset_id)
         if name is not None and args.dataset:
             check_dataset_env(name, dataset_id, env.env_id, dict(env.env_kwargs))
+        digest = dataset_digest(dataset_id, full=args.verify) or ""  # a corrupted file fails here, naming it
         for method in args.methods:
             for seed in args.seeds:
-                specs.append(RunSpec(env.env_id, dataset_id, method, seed, args.preset, env.env_kwargs, overrides))
+                spec = RunSpec(env.env_id, dataset_id, method, seed, args.preset, env.env_kwargs, overrides)
+                specs.append(dataclasses.replace(spec, dataset_digest=digest))
     return specs
 
 
@@ -118,11 +154,11 @@ def _add_run_arguments(parser: argparse.ArgumentParser, many: bool) -> None:
     if many:
         parser.add_argument("--envs", nargs="+", help=env_help)
         parser.add_argument("--methods", nargs="+", default=list(PAPER_METHODS), help="methods (default: all 7)")
-        parser.add_argument("--seeds", nargs="+", type=int, default=[0], help="seeds (the paper: 0 123 321 666)")
+        parser.add_argument("--seeds", nargs="+", type=_seed, default=[0], help="seeds (the paper: 0 123 321 666)")
     else:
         parser.add_argument("--env", dest="envs", type=lambda s: [s], help=env_help)
         parser.add_argument("--method", dest="methods", type=lambda s: [s], required=True)
-        parser.add_argument("--seed", dest="seeds", type=lambda s: [int(s)], default=[0])
+        parser.add_argument("--seed", dest="seeds", type=lambda s: [_seed(s)], default=[0])
     parser.add_argument("--preset", choices=PRESETS, default="quick", help="budget preset (default: quick)")
     parser.add_argument("--dataset", help="Minari dataset id to use instead of the suite's; its metadata names the env")
     parser.add_argument(
@@ -135,15 +171,17 @@ def _add_run_arguments(parser: argparse.ArgumentParser, many: bool) -> None:
     parser.add_argument("--results", default="runs", help="results folder, one subfolder per run (default: runs)")
     parser.add_argument("--backend", choices=("local", "ray"), default="local")
     parser.add_argument("--address", help="Ray cluster address (default: start a local Ray instance)")
-    parser.add_argument("--workers", type=int, default=1, help="parallel runs (one torch thread each)")
+    parser.add_argument("--workers", type=_count, default=1, help="parallel runs (one torch thread each)")
     parser.add_argument("--mirror", help="download missing datasets from this mirror (default: build from recipe)")
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
+    parser.add_argument("--verify", action="store_true", help="hash every dataset file again before the runs")
 
 
 def build_parser() -> argparse.ArgumentParser:
     from drlhf_algos.benchmark.report import add_report_arguments
 
     parser = argparse.ArgumentParser(prog="drlhf", description=__doc__)
+    parser.add_argument("--debug", action="store_true", help=DEBUG_HELP)
     sub = parser.add_subparsers(dest="command", required=True)
     train = sub.add_parser("train", help="one method on one dataset with one seed; saves the policy in its run")
     _add_run_arguments(train, many=False)
@@ -159,15 +197,29 @@ def build_parser() -> argparse.ArgumentParser:
     methods.add_argument("--preset", choices=PRESETS, default="quick", help="preset of --config (default: quick)")
     methods.set_defaults(func=_methods)
     _add_diagnose_parser(sub)
+    for command in sub.choices.values():  # `drlhf bench ... --debug` as well as `drlhf --debug bench ...`
+        command.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help=DEBUG_HELP)
     return parser
+
+
+DEBUG_HELP = "on an error, show its traceback instead of one line"
+
+
+def error_line(err: BaseException) -> str:
+    """One line for an error: its message, with the exception's type where the message alone is not enough."""
+    text = " ".join(str(err).split()) or "(no message)"
+    plain = isinstance(err, ValueError | RuntimeError | OSError) and not isinstance(err, NotImplementedError)
+    return text if plain else f"{type(err).__name__}: {text}"
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except ValueError as err:  # bad names, presets, overrides, data: one clear line
-        print(f"drlhf: error: {err}", file=sys.stderr)
+    except Exception as err:  # bad names, presets, overrides, data, a failed run: one line with its context
+        if args.debug:
+            raise
+        print(f"drlhf: error: {error_line(err)} (--debug for the traceback)", file=sys.stderr)
         return 2
 
 

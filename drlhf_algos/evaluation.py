@@ -53,7 +53,8 @@ def policy_name(policy) -> str:
 
 def _step(policy, env: gym.Env, action, episode: int, step: int):
     """``env.step(action)``, with a refused or non-finite action reported as the policy's."""
-    where = f"policy {policy_name(policy)} at step {step} of evaluation episode {episode}"
+    env_id = env.spec.id if env.spec is not None else type(env.unwrapped).__name__
+    where = f"policy {policy_name(policy)} at step {step} of evaluation episode {episode} in {env_id}"
     if isinstance(env.action_space, gym.spaces.Box):
         values = np.asarray(action, dtype=np.float64) if np.asarray(action).dtype.kind in "biuf" else None
         if values is None or not np.isfinite(values).all():

@@ -54,12 +54,16 @@ class RunSpec:
     """Config overrides as sorted ``(dotted.path, value)`` pairs, as the user typed them."""
     config: Mapping[str, Any] = field(default_factory=dict)
     """The method's resolved config (preset + overrides) as JSON-plain data; filled in by the harness."""
+    dataset_digest: str = ""
+    """Digest of the dataset's content (its files' checksums, :func:`drlhf_algos.preferences.dataset_digest`);
+    filled in by the harness, so a dataset rebuilt or relabelled under the same id is a new run. Empty for a
+    dataset that is not installed, and in records written before digests were kept."""
 
     def __post_init__(self):
         if self.preset not in PRESETS:
             raise ValueError(f"preset must be one of {list(PRESETS)}, got {self.preset!r}")
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int):
-            raise ValueError(f"seed must be an integer, got {self.seed!r}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or not 0 <= self.seed < 2**32:
+            raise ValueError(f"seed must be an integer in [0, 2**32), got {self.seed!r:.40}")
         object.__setattr__(self, "env_kwargs", _pairs(self.env_kwargs))
         object.__setattr__(self, "overrides", _pairs(self.overrides))
         object.__setattr__(self, "config", json.loads(json.dumps(dict(self.config))))
@@ -78,9 +82,12 @@ class RunSpec:
 
     def key(self) -> str:
         """The name of the run's results folder: a hash of everything that decides the result, including the
-        resolved config (not the preset's name alone, and not the overrides, which the config already holds)."""
+        resolved config (not the preset's name alone, and not the overrides, which the config already holds) and
+        the dataset's content digest (left out when empty, so keys of records without one are what they were)."""
         d = self.to_dict()
         del d["overrides"]
+        if not d["dataset_digest"]:
+            del d["dataset_digest"]
         return config_hash(d)
 
 

@@ -20,6 +20,7 @@ from drlhf_algos._atomic import write_json_atomic
 from drlhf_algos.benchmark.api import RESULT_FILE, RunContext, RunExtras, RunOutcome, RunSpec
 from drlhf_algos.benchmark.config_tree import apply_overrides, to_plain
 from drlhf_algos.benchmark.registry import resolve_method
+from drlhf_algos.preferences.integrity import dataset_digest
 
 RESULT_FORMAT = 2
 CACHE_DIR = "cache"
@@ -48,10 +49,18 @@ def resolve_config(method_name: str, preset: str, overrides: dict):
 
 
 def resolve(spec: RunSpec | dict):
-    """``(spec with its resolved config, method instance, config tree or None)``; see :func:`resolve_config`."""
+    """``(spec with its resolved config and dataset digest, method instance, config tree or None)``; see
+    :func:`resolve_config`. A spec whose digest is no longer its installed dataset's is refused: the dataset
+    changed after the spec was made, and its result would be stored under the old content's key."""
     spec = spec if isinstance(spec, RunSpec) else RunSpec.from_dict(spec)
     method, config, plain = resolve_config(spec.method, spec.preset, dict(spec.overrides))
-    return replace(spec, config=plain), method, config
+    digest = dataset_digest(spec.dataset_id) or ""
+    if spec.dataset_digest and digest and digest != spec.dataset_digest:
+        raise ValueError(
+            f"dataset {spec.dataset_id} changed after this run was planned (content {digest}, planned on "
+            f"{spec.dataset_digest}): start the sweep again"
+        )
+    return replace(spec, config=plain, dataset_digest=spec.dataset_digest or digest), method, config
 
 
 def read_result(results_dir: str | os.PathLike, spec: RunSpec) -> dict | None:
@@ -59,8 +68,11 @@ def read_result(results_dir: str | os.PathLike, spec: RunSpec) -> dict | None:
     path = Path(results_dir) / spec.key() / RESULT_FILE
     if not path.exists():
         return None
-    with open(path) as f:
-        return json.load(f)
+    try:
+        with open(path) as f:
+            return json.load(f)
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise ValueError(f"{path}: not a readable result ({err}); delete it to make run {spec.key()} again") from None
 
 
 def _check_outcome(outcome: RunOutcome, method: str) -> None:
@@ -92,8 +104,13 @@ def _env_factory(spec: RunSpec):
     return make
 
 
+class RunFailed(RuntimeError):
+    """A method's run raised; the message names the run key, method, seed and dataset (the cause is chained)."""
+
+
 def execute(spec: RunSpec | dict, results_dir: str | os.PathLike, progress: bool = False) -> dict:
-    """Run ``spec`` unless its result exists; return the stored result dict."""
+    """Run ``spec`` unless its result exists; return the stored result dict. A run that raises (an invalid action
+    of its policy included) writes no result and raises :class:`RunFailed` naming it."""
     spec, method, config = resolve(spec)
     existing = read_result(results_dir, spec)
     if existing is not None:
@@ -109,8 +126,12 @@ def execute(spec: RunSpec | dict, results_dir: str | os.PathLike, progress: bool
         config=config,
         env_factory=_env_factory(spec),
     )
-    outcome = method.run(spec, context)
-    _check_outcome(outcome, spec.method)
+    try:
+        outcome = method.run(spec, context)
+        _check_outcome(outcome, spec.method)
+    except Exception as err:
+        what = f"run {spec.key()} ({spec.method} seed {spec.seed} on {spec.dataset_id})"
+        raise RunFailed(f"{what}: {err if isinstance(err, ValueError) else f'{type(err).__name__}: {err}'}") from err
     result = {
         "format": RESULT_FORMAT,
         "key": spec.key(),

@@ -39,6 +39,7 @@ from drlhf_algos.benchmark.results import (
     ResultsError,
     RunRecord,
     TableKey,
+    contents_by_dataset,
     group_runs,
     is_finite_number,
     load_results,
@@ -321,6 +322,13 @@ def run_report(args: argparse.Namespace) -> int:
         from drlhf_algos.benchmark import intervals
 
         records = load_results(args.results, preset=args.preset)
+        for dataset_id, contents in contents_by_dataset(records).items():
+            print(
+                f"drlhf report: note: the runs of {dataset_id} were made on {len(contents)} different dataset "
+                f"contents ({', '.join(contents)}): it was rebuilt or relabelled between them, so they are "
+                "reported in separate tables",
+                file=sys.stderr,
+            )
         grouped = group_runs(records)
         references = intervals.references_for(grouped)
         for dataset_id in sorted(d for d, reference in references.items() if reference is None):

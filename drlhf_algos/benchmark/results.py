@@ -3,11 +3,15 @@
 A results folder holds one subfolder per run key with a ``result.json`` (see
 :mod:`drlhf_algos.benchmark.execute`; format-1 files, without config and successes, are read too). Runs are
 grouped into one table per (env id, env kwargs, dataset id, preset) and, within it, one row per method (with its
-config overrides, if any); the seeds of a row are its runs. Rows follow the method registry's order.
+config overrides, if any); the seeds of a row are its runs. Rows follow the method registry's order. Runs of one
+dataset id made on different contents (``spec.dataset_digest``: the dataset was rebuilt or relabelled) go to
+separate tables, titled with the content; records written before digests were kept count as content
+"unrecorded", and split off only when runs of that id with a recorded content are beside them.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -34,15 +38,18 @@ class TableKey:
     """Canonical JSON of the evaluation env kwargs."""
     dataset_id: str
     preset: str
+    content: str = ""
+    """The dataset content digest, set only where runs of one dataset id were made on different contents."""
 
     def title(self) -> str:
         kwargs = ", ".join(f"{k}={v}" for k, v in json.loads(self.env_kwargs).items())
-        return f"{self.env_id}{f' ({kwargs})' if kwargs else ''}, {self.dataset_id}, preset {self.preset}"
+        content = f" (content {self.content})" if self.content else ""
+        return f"{self.env_id}{f' ({kwargs})' if kwargs else ''}, {self.dataset_id}{content}, preset {self.preset}"
 
     def slug(self) -> str:
         """A file-name-safe name of the table, e.g. ``RiskyGridworld-v0_layout-1_quick``."""
         kwargs = [f"{k}-{v}" for k, v in json.loads(self.env_kwargs).items()]
-        text = "_".join([self.env_id, *kwargs, self.preset])
+        text = "_".join([self.env_id, *kwargs, self.preset, *([self.content] if self.content else [])])
         return "".join(ch if ch.isalnum() or ch in "-." else "_" for ch in text)
 
 
@@ -65,6 +72,8 @@ class RunRecord:
     extra: dict
     """The method's JSON-plain extras (curves, trajectories, reward maps, geometry, stage times)."""
     wall_time_s: float
+    dataset_digest: str = ""
+    """``spec.dataset_digest``: the content the run was made on; empty in records from before digests were kept."""
 
     @property
     def table_key(self) -> TableKey:
@@ -144,6 +153,7 @@ def load_run(path: str | os.PathLike) -> RunRecord:
         episode_violations=violations,
         extra=_field(data, "extra", (dict,), path),
         wall_time_s=float(_field(data, "wall_time_s", (int, float), path)),
+        dataset_digest=spec.get("dataset_digest") if isinstance(spec.get("dataset_digest"), str) else "",
         **fields,
     )
 
@@ -171,15 +181,28 @@ def _row_order(label: str) -> tuple:
     return (*method_order(label.partition(" [")[0]), label)
 
 
+def contents_by_dataset(records: list[RunRecord]) -> dict[str, list[str]]:
+    """``{dataset id: its contents}`` for the ids whose runs were made on more than one content ("unrecorded"
+    for records without a digest)."""
+    contents: dict[str, set[str]] = {}
+    for record in records:
+        contents.setdefault(record.dataset_id, set()).add(record.dataset_digest or "unrecorded")
+    return {d: sorted(c) for d, c in sorted(contents.items()) if len(c) > 1}
+
+
 def group_runs(records: list[RunRecord]) -> dict[TableKey, dict[str, list[RunRecord]]]:
     """Runs by table (sorted) and row (registry order, then alphabetical), each row's runs sorted by seed."""
     tables: dict[TableKey, dict[str, dict[int, RunRecord]]] = {}
+    mixed = contents_by_dataset(records)
     for record in records:
-        row = tables.setdefault(record.table_key, {}).setdefault(record.row_label, {})
+        key = record.table_key
+        if record.dataset_id in mixed:
+            key = dataclasses.replace(key, content=record.dataset_digest or "unrecorded")
+        row = tables.setdefault(key, {}).setdefault(record.row_label, {})
         if record.seed in row:
             raise ResultsError(
                 f"{record.path} and {row[record.seed].path} are the same run "
-                f"({record.row_label}, seed {record.seed}, {record.table_key.title()}): remove one"
+                f"({record.row_label}, seed {record.seed}, {key.title()}): remove one"
             )
         row[record.seed] = record
     return {

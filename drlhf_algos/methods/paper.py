@@ -11,12 +11,14 @@ import functools
 import json
 import shutil
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
 import torch
 
 from drlhf_algos._atomic import write_json_atomic
+from drlhf_algos._checked import CorruptFileError
 from drlhf_algos.benchmark.api import LearningCurve, RunContext, RunExtras, RunOutcome, RunSpec, config_hash
 from drlhf_algos.benchmark.config_tree import to_plain
 from drlhf_algos.methods.presets import MethodConfig, method_config
@@ -37,9 +39,11 @@ from drlhf_algos.reward import fit_reward_model, load_model, relabel, save_model
 POLICY_FILE, REWARD_MODEL_FILE = "policy.pt", "reward_model.pt"
 
 
-def reward_model_key(dataset_id: str, seed: int, config) -> str:
-    """Cache key of a reward model: the run keys' hash over the dataset, the seed and the resolved reward config."""
-    return config_hash({"dataset_id": dataset_id, "seed": seed, "reward": to_plain(config)})
+def reward_model_key(dataset_id: str, seed: int, config, dataset_digest: str = "") -> str:
+    """Cache key of a reward model: the run keys' hash over the dataset (id and content digest), the seed and the
+    resolved reward config."""
+    payload = {"dataset_id": dataset_id, "seed": seed, "reward": to_plain(config)}
+    return config_hash({**payload, "dataset_digest": dataset_digest} if dataset_digest else payload)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -105,15 +109,22 @@ class PaperMethod:
         return model, source, normaliser, labels
 
     def _reward_model(self, data: PreferenceData, spec: RunSpec, config: MethodConfig, context: RunContext):
-        """Fit the reward model, or load it from the cache shared by the runs with the same reward config; a copy
+        """Fit the reward model, or load it from the cache shared by the runs with the same reward config and
+        dataset content; a cached file that fails its checksum is refused with a warning and fitted again. A copy
         goes next to the run's policy."""
         cache = Path(context.cache_dir or context.workdir) / "reward_models"
-        path = cache / f"{reward_model_key(spec.dataset_id, spec.seed, config.reward)}.pt"
-        if not path.exists():
+        path = cache / f"{reward_model_key(spec.dataset_id, spec.seed, config.reward, spec.dataset_digest)}.pt"
+        try:
+            model = load_model(path) if path.exists() else None
+        except CorruptFileError as err:
+            warnings.warn(f"{err}; fitting the reward model again", stacklevel=2)
+            model = None
+        if model is None:
             save_model(fit_reward_model(data, config.reward, seed=spec.seed, progress=context.progress), path)
+            model = load_model(path)  # identical predictions to a later cache hit (eval mode, same weights)
         context.run_dir.mkdir(parents=True, exist_ok=True)
         shutil.copyfile(path, context.run_dir / REWARD_MODEL_FILE)
-        return load_model(path)  # identical predictions to a later cache hit (eval mode, same weights)
+        return model
 
     def _policy(self, learner, model, num_actions: int | None, config: MethodConfig, normaliser):
         """The acting policy now; static CVaR moves its threshold by the (normalised) learned rewards it was

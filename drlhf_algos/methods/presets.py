@@ -35,6 +35,12 @@ class EvaluationBudget:
     trajectories: int = 10
     """Evaluation episodes whose (x, y) path is kept for the trajectory figures: the first ones evaluated."""
 
+    def __post_init__(self):  # checked where an override sets them, before any training
+        for name, low in (("episodes", 1), ("curve_points", 0), ("curve_episodes", 1), ("trajectories", 0)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < low:
+                raise ValueError(f"evaluation.{name} must be an integer >= {low}, got {value!r}")
+
 
 @dataclass(frozen=True)
 class MethodConfig:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import os
+import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Protocol
@@ -17,7 +18,7 @@ from typing import Protocol
 import numpy as np
 import torch
 
-from drlhf_algos._atomic import atomic_path
+from drlhf_algos._checked import CorruptFileError, load_checked, save_checked
 
 from .config import TrainConfig
 from .data import OfflineDataset, TransitionBatch
@@ -62,19 +63,31 @@ def _write_checkpoint(path: Path, step: int, learner_state: dict, torch_rng, rng
     state = {"step": step, "learner": learner_state, "torch_rng": torch_rng, "numpy_rng": _rng_state_plain(rng)}
     if cuda is not None:
         state["cuda_rng"] = cuda
-    with atomic_path(path) as tmp:
-        torch.save(state, tmp)
+    save_checked(state, path)
 
 
 def load_checkpoint(path: Path, learner: Learner, rng: np.random.Generator) -> int:
-    """Restore learner and RNG states from ``path``; returns the step it was written at."""
-    state = torch.load(path, weights_only=True, map_location=getattr(learner, "device", "cpu"))
+    """Restore learner and RNG states from ``path``; returns the step it was written at. A file that cannot be
+    read or does not match its checksum raises :class:`~drlhf_algos._checked.CorruptFileError` naming it
+    (checkpoints written before checksums were kept are read as they are)."""
+    state = load_checked(path, map_location=getattr(learner, "device", "cpu"), required=False)
     learner.load_state_dict(state["learner"])
     torch.set_rng_state(state["torch_rng"].cpu())
     if "cuda_rng" in state and torch.cuda.is_available():
         torch.cuda.set_rng_state_all([s.cpu() for s in state["cuda_rng"]])
     _restore_rng(rng, state["numpy_rng"])
     return int(state["step"])
+
+
+def _resume(path: Path, learner: Learner, rng: np.random.Generator) -> int:
+    """The step of ``path``'s checkpoint, restored; a corrupted one is refused (before anything is loaded) with a
+    warning, removed, and training starts over from update 0."""
+    try:
+        return load_checkpoint(path, learner, rng)
+    except CorruptFileError as err:
+        warnings.warn(f"{err}; training again from update 0", stacklevel=3)
+        path.unlink()
+        return 0
 
 
 def train(
@@ -102,7 +115,7 @@ def train(
     if path is not None:
         path.parent.mkdir(parents=True, exist_ok=True)
         if path.exists():
-            step = load_checkpoint(path, learner, rng)
+            step = _resume(path, learner, rng)
     metrics: dict[str, float] = {}
     progress = _progress(config, step)
     while step < config.n_updates:
@@ -201,7 +214,7 @@ def _resume_population(learner, paths: list[Path], rngs: list[np.random.Generato
     if not all(found):
         missing = [str(p) for p, f in zip(paths, found, strict=True) if not f]
         raise ValueError(f"some seeds of the population have checkpoints and some not (missing: {', '.join(missing)})")
-    states = [torch.load(path, weights_only=True, map_location="cpu") for path in paths]
+    states = [load_checked(path, map_location="cpu", required=False) for path in paths]
     steps = {int(state["step"]) for state in states}
     if len(steps) > 1:
         listing = ", ".join(f"{p}: {int(st['step'])}" for p, st in zip(paths, states, strict=True))

@@ -9,6 +9,7 @@ from drlhf_algos.preferences.batching import (
     identical_segment_classes,
 )
 from drlhf_algos.preferences.data import PreferenceData, PreferenceDataError, PrivilegedSignals, SegmentIndex
+from drlhf_algos.preferences.integrity import DatasetIntegrityError, dataset_digest
 from drlhf_algos.preferences.minari_io import PREFERENCE_COLUMNS, PREFERENCE_SCHEMA_VERSION, from_minari
 from drlhf_algos.preferences.npz_io import from_npz, save_npz
 from drlhf_algos.preferences.uni_rlhf import from_uni_rlhf
@@ -16,6 +17,7 @@ from drlhf_algos.preferences.uni_rlhf import from_uni_rlhf
 __all__ = [
     "PREFERENCE_COLUMNS",
     "PREFERENCE_SCHEMA_VERSION",
+    "DatasetIntegrityError",
     "PairSampler",
     "PreferenceData",
     "PreferenceDataError",
@@ -23,6 +25,7 @@ __all__ = [
     "SegmentBatch",
     "SegmentIndex",
     "SegmentPairBatch",
+    "dataset_digest",
     "from_minari",
     "from_npz",
     "from_uni_rlhf",

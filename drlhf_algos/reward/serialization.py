@@ -1,7 +1,8 @@
 """Save and load reward models as ``torch.save({state_dict, config, ...})``, read back with ``weights_only=True``.
 
 Configs are stored as plain nested dicts tagged with their class name, so loading never unpickles arbitrary
-objects. Writes are atomic (:func:`drlhf_algos._atomic.atomic_path`).
+objects. Writes are atomic and carry a checksum of the saved tree (:mod:`drlhf_algos._checked`): a file that
+does not match it, or cannot be read, is refused naming it. Format-1 files (no checksum) are still read.
 """
 
 from __future__ import annotations
@@ -9,9 +10,7 @@ from __future__ import annotations
 import dataclasses
 import os
 
-import torch
-
-from drlhf_algos._atomic import atomic_path
+from drlhf_algos._checked import load_checked, save_checked
 from drlhf_algos.reward.beta_prior import BetaPriorConfig, BetaPriorModel
 from drlhf_algos.reward.bradley_terry import BradleyTerryConfig
 from drlhf_algos.reward.distributional import DistributionalConfig
@@ -21,7 +20,8 @@ from drlhf_algos.reward.networks import MLPConfig, TransformerConfig
 
 __all__ = ["load_model", "save_model"]
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+_READABLE = (1, 2)  # format 1: the same payload without a checksum
 _CONFIGS = {
     c.__name__: c
     for c in (BradleyTerryConfig, EnsembleConfig, BetaPriorConfig, DistributionalConfig, MLPConfig, TransformerConfig)
@@ -54,15 +54,16 @@ def save_model(model, path: str | os.PathLike) -> None:
         "context_length": model.context_length,
         "state_dict": model.state_dict(),
     }
-    with atomic_path(path) as tmp:
-        torch.save(payload, tmp)
+    save_checked(payload, path)
 
 
 def load_model(path: str | os.PathLike):
-    """Rebuild a model written by :func:`save_model` (``torch.load(..., weights_only=True)``), in eval mode."""
-    payload = torch.load(path, weights_only=True)
-    if payload.get("format_version") != FORMAT_VERSION:
-        raise ValueError(f"format_version: {path} has {payload.get('format_version')}, expected {FORMAT_VERSION}")
+    """Rebuild a model written by :func:`save_model` (``torch.load(..., weights_only=True)``), in eval mode; a
+    corrupted file raises :class:`drlhf_algos._checked.CorruptFileError` (a ``ValueError``) naming it."""
+    payload = load_checked(path, required=lambda p: p.get("format_version") != 1)
+    version = payload.get("format_version")
+    if version not in _READABLE:
+        raise ValueError(f"format_version: {path} has {version}, expected one of {list(_READABLE)}")
     cls = _MODELS.get(payload["model_class"])
     if cls is None:
         raise ValueError(f"model_class: unknown model {payload['model_class']!r} in {path}")
