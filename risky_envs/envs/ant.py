@@ -18,7 +18,8 @@ class RiskyAntEnv(RiskyNavigationMixin, AntEnv):
     after CODAC's risky Ant).
 
     ## Action Space
-    `Box(-1, 1, (8,), float32)`: torques on the eight hinges, as in `Ant-v5`.
+    `Box(-1, 1, (8,), float32)`: torques on the eight hinges, as in `Ant-v5`. A non-finite action is refused
+    with a `ValueError` naming the env and the value (MuJoCo would run it as zero control).
 
     ## Observation Space
     `Box(-Inf, Inf, (107,), float64)`: `Ant-v5` with `exclude_current_positions_from_observation=False`:

@@ -77,6 +77,9 @@ class RiskyGridworldEnv(gym.Env):
     - 2: down (row + 1)
     - 3: left (col - 1)
 
+    ``step`` refuses anything else with a ``ValueError`` naming the env and the value: NaN, ``1.5`` (not run as
+    ``1``), ``4``, ``-1``; integral floats and numpy integers are accepted.
+
     A move into a wall leaves the agent where it is.
 
     ## Observation Space

@@ -120,7 +120,8 @@ class RiskyPointMazeEnv(PointMazeEnv, _MazeWithRiskyTiles):
     (drawn at every MuJoCo step, as in v1) and the maps are v1's.
 
     ## Action Space
-    ``Box(-1, 1, (2,), float32)``: the force on the ball along x and y (gear 100 N; the ball weighs 4.2 kg).
+    ``Box(-1, 1, (2,), float32)``: the force on the ball along x and y (gear 100 N; the ball weighs 4.2 kg). A
+    non-finite action is refused with a ``ValueError`` naming the env and the value (MuJoCo would run it as zero).
 
     ## Observation Space
     ``Box(low, high, (4,), float64)``: ``(x, y, vx, vy)``, the ball's position (m) and velocity (m/s), with

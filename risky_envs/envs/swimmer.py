@@ -19,7 +19,8 @@ class RiskySwimmerEnv(RiskyNavigationMixin, SwimmerEnv):
     between them; inside it the transitions are noisy (Section 6.3 and Appendix C.3 of the D-RLHF paper).
 
     ## Action Space
-    `Box(-1, 1, (2,), float32)`: torques on the two rotors, as in `Swimmer-v5`.
+    `Box(-1, 1, (2,), float32)`: torques on the two rotors, as in `Swimmer-v5`. A non-finite action is refused
+    with a `ValueError` naming the env and the value (MuJoCo would run it as zero control).
 
     ## Observation Space
     `Box(-Inf, Inf, (10,), float64)`: `Swimmer-v5` with `exclude_current_positions_from_observation=False`,
