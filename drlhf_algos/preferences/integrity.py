@@ -49,7 +49,9 @@ def _entry(path: Path) -> dict:
 
 
 def _files(folder: Path) -> list[str]:
-    return sorted(p.relative_to(folder).as_posix() for p in folder.rglob("*") if p.is_file() and p.name != RECORD_FILE)
+    """The dataset's files, leaving out the record and the temporary files of its atomic writes."""
+    names = (p for p in folder.rglob("*") if p.is_file() and p.name != RECORD_FILE)
+    return sorted(p.relative_to(folder).as_posix() for p in names if not p.name.startswith(f".{RECORD_FILE}."))
 
 
 def _read_record(folder: Path) -> dict | None:

@@ -40,8 +40,14 @@ def _entry(path: Path, sha256: str | None = None) -> dict:
 
 
 def data_files(folder: Path) -> list[str]:
-    """Relative posix paths of the dataset's files (the record itself left out), sorted."""
-    return sorted(p.relative_to(folder).as_posix() for p in folder.rglob("*") if p.is_file() and p.name != RECORD_FILE)
+    """Relative posix paths of the dataset's files (the record and its temporary files left out), sorted."""
+    files = (p for p in folder.rglob("*") if p.is_file() and not _is_record(p.name))
+    return sorted(p.relative_to(folder).as_posix() for p in files)
+
+
+def _is_record(name: str) -> bool:
+    """The record, or a temporary file of an atomic write of it (``.checksums.json.<pid>.<hex>.tmp``)."""
+    return name == RECORD_FILE or (name.startswith(f".{RECORD_FILE}.") and name.endswith(".tmp"))
 
 
 def record(folder: Path) -> dict:

@@ -18,7 +18,7 @@ from pathlib import Path, PurePosixPath
 import numpy as np
 
 from risky_envs._atomic import write_text_atomic
-from risky_envs.datasets.integrity import RECORD_FILE
+from risky_envs.datasets.integrity import data_files
 
 MANIFEST_FORMAT = 1
 LIBRARIES = ("gymnasium", "gymnasium-robotics", "mujoco", "minari", "h5py", "numpy", "risky-rlhf")
@@ -86,11 +86,8 @@ def check_relpath(rel: str) -> PurePosixPath:
 def file_checksums(folder: Path) -> dict[str, dict]:
     """``{relative posix path: {"sha256", "size"}}`` of every file under a dataset folder (its install record
     left out: it is local), sorted."""
-    return {
-        p.relative_to(folder).as_posix(): {"sha256": sha256_file(p), "size": p.stat().st_size}
-        for p in sorted(folder.rglob("*"))
-        if p.is_file() and p.name != RECORD_FILE
-    }
+    files = data_files(folder)
+    return {rel: {"sha256": sha256_file(folder / rel), "size": (folder / rel).stat().st_size} for rel in files}
 
 
 def content_sha256(folder: Path) -> str:

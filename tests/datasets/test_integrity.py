@@ -101,3 +101,12 @@ def test_checksum_refuses_to_pin_a_corrupted_install(built, capsys, tmp_path):
     flip_bytes(built / "data" / "main_data.hdf5")
     code, _, err = run(capsys, "checksum", TINY, "--manifest", str(tmp_path / "m.json"))
     assert code == 1 and "main_data.hdf5" in err and not (tmp_path / "m.json").exists()
+
+
+def test_a_concurrent_writer_s_temporary_record_is_not_a_dataset_file(built):
+    """Workers check one dataset at once; one's half-written record must not enter another's list of files."""
+    (built / f".{integrity.RECORD_FILE}.123.abcd.tmp").write_text("{")
+    assert ".tmp" not in " ".join(integrity.verify(built, TINY, full=True))
+    from drlhf_algos.preferences.integrity import verify_folder
+
+    assert verify_folder(built, TINY) == integrity.content_digest(integrity.verify(built, TINY))  # one digest
