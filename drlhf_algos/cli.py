@@ -177,10 +177,18 @@ def _add_run_arguments(parser: argparse.ArgumentParser, many: bool) -> None:
     parser.add_argument("--verify", action="store_true", help="hash every dataset file again before the runs")
 
 
+class _Parser(argparse.ArgumentParser):
+    """Argument errors as one line (``drlhf bench: error: argument --workers: ...``), without the usage block;
+    ``-h`` still shows the usage."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (-h for the usage)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     from drlhf_algos.benchmark.report import add_report_arguments
 
-    parser = argparse.ArgumentParser(prog="drlhf", description=__doc__)
+    parser = _Parser(prog="drlhf", description=__doc__)
     parser.add_argument("--debug", action="store_true", help=DEBUG_HELP)
     sub = parser.add_subparsers(dest="command", required=True)
     train = sub.add_parser("train", help="one method on one dataset with one seed; saves the policy in its run")

@@ -236,7 +236,9 @@ def test_bad_plans_are_refused_before_any_work(extra, message, tmp_path, monkeyp
 def test_bad_counts_are_refused_by_the_parser(extra, message, tmp_path, capsys):
     with pytest.raises(SystemExit):
         main(["bench", *extra, "--results", str(tmp_path / "runs")])
-    assert message in capsys.readouterr().err and not (tmp_path / "runs").exists()
+    err = capsys.readouterr().err
+    assert err.startswith("drlhf bench: error: ") and message in err and len(err.splitlines()) == 1
+    assert not (tmp_path / "runs").exists()
 
 
 def test_errors_are_one_line_and_debug_shows_the_traceback(tmp_path, capsys):
