@@ -101,7 +101,7 @@ def _checked_entry(dataset_id: str, pinned: dict | None, force: bool) -> dict:
         changed = sorted(rel for rel in files if pinned["files"].get(rel) != entry["files"].get(rel))
         raise ValueError(
             f"{dataset_id}: the installed {', '.join(changed)} differ from the pinned checksums; pass --force to "
-            "re-pin them (a rebuild on another library stack gives other bytes: see the warning above)"
+            "re-pin them (a relabelled table, or a rebuild on another library stack, gives other bytes)"
         )
     return entry
 
@@ -115,7 +115,7 @@ def _checksum(args) -> int:
         then = " Pinning now records the installed versions instead." if args.manifest else ""
         _warn_if_other_stack(dataset_id, str(path), then)
         pinned = manifest.read_manifest(path)["datasets"].get(dataset_id)
-        entry = _checked_entry(dataset_id, pinned, args.force)
+        entry = _checked_entry(dataset_id, pinned if args.manifest else None, args.force)
         if not args.manifest:
             state = "unpinned" if pinned is None else ("matches" if pinned["files"] == entry["files"] else "differs")
             print(f"{dataset_id}: content {entry['content_sha256']} ({state} in {path}; --manifest to pin)")

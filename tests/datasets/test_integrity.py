@@ -87,6 +87,10 @@ def test_checksum_writes_a_manifest_only_with_manifest_and_never_over_other_byte
     pins = tmp_path / "manifest.json"
     assert run(capsys, "checksum", TINY, "--manifest", str(pins))[0] == 0
     relabel(built)
+    code, out, _ = run(capsys, "checksum", TINY, "--manifest")  # no path: the source tree's, whose pin differs
+    assert code == 1 and pinned_manifest_path().read_bytes() == source_tree
+    code, out, _ = run(capsys, "checksum", TINY)
+    assert code == 0 and "(differs in" in out and pinned_manifest_path().read_bytes() == source_tree
     code, _, err = run(capsys, "checksum", TINY, "--manifest", str(pins))
     assert code == 1 and "data/preferences.csv" in err and "--force" in err
     assert run(capsys, "checksum", TINY, "--manifest", str(pins), "--force")[0] == 0
