@@ -48,8 +48,15 @@ def _demo(args: argparse.Namespace) -> int:
     return 0
 
 
+class _Parser(argparse.ArgumentParser):
+    """Argument errors as one line, without the usage block (``-h`` shows it)."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (-h for the usage)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="risky-envs", description=__doc__)
+    parser = _Parser(prog="risky-envs", description=__doc__)
     parser.add_argument("--version", action="version", version=risky_envs.__version__)
     sub = parser.add_subparsers(dest="command", required=True)
 
