@@ -10,12 +10,14 @@ sets the reward std by hand) calls the others as they are. Every stage's seconds
 from __future__ import annotations
 
 import time
+import warnings
 from collections.abc import Callable
 from contextlib import contextmanager
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+from drlhf_algos._checked import CorruptFileError
 from drlhf_algos.evaluation import EvaluationResult, StepHook, evaluate
 from drlhf_algos.offline import (
     CODACConfig,
@@ -77,6 +79,12 @@ class EvaluationBudget:
     trajectories: int = 10
     """Evaluation episodes whose (x, y) path is kept for the trajectory figures: the first ones evaluated."""
 
+    def __post_init__(self):  # checked where an override sets them, before any training
+        for name, low in (("episodes", 1), ("curve_points", 0), ("curve_episodes", 1), ("trajectories", 0)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < low:
+                raise ValueError(f"evaluation.{name} must be an integer >= {low}, got {value!r}")
+
 
 @dataclass(frozen=True)
 class MethodConfig:
@@ -117,12 +125,16 @@ def _timed(watch: Stopwatch | None, name: str):
 def fit_reward(data: PreferenceData, config, seed: int, cache: Path | None = None, progress: bool = False, watch=None):
     """The reward model of ``config`` fitted on ``data``. With ``cache`` (a ``.pt`` path) a model stored there is
     loaded instead, and a new fit is stored there first and read back, so a fit and a later cache hit predict
-    identically."""
+    identically; a cached file that fails its checksum is refused with a warning and fitted again."""
     with _timed(watch, "fit_reward"):
         if cache is None:
             return fit_reward_model(data, config, seed=seed, progress=progress)
-        if not cache.exists():
-            save_model(fit_reward_model(data, config, seed=seed, progress=progress), cache)
+        if cache.exists():
+            try:
+                return load_model(cache)
+            except CorruptFileError as err:
+                warnings.warn(f"{err}; fitting the reward model again", stacklevel=2)
+        save_model(fit_reward_model(data, config, seed=seed, progress=progress), cache)
         return load_model(cache)
 
 

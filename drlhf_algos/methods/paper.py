@@ -25,9 +25,11 @@ from drlhf_algos.preferences import from_minari
 POLICY_FILE, REWARD_MODEL_FILE = "policy.pt", "reward_model.pt"
 
 
-def reward_model_key(dataset_id: str, seed: int, config) -> str:
-    """Cache key of a reward model: the run keys' hash over the dataset, the seed and the resolved reward config."""
-    return config_hash({"dataset_id": dataset_id, "seed": seed, "reward": to_plain(config)})
+def reward_model_key(dataset_id: str, seed: int, config, dataset_digest: str = "") -> str:
+    """Cache key of a reward model: the run keys' hash over the dataset (id and content digest), the seed and the
+    resolved reward config."""
+    payload = {"dataset_id": dataset_id, "seed": seed, "reward": to_plain(config)}
+    return config_hash({**payload, "dataset_digest": dataset_digest} if dataset_digest else payload)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -82,7 +84,7 @@ class PaperMethod:
         """Where the reward model of this run's reward config is cached, shared by the runs with the same one."""
         context.run_dir.mkdir(parents=True, exist_ok=True)
         cache = Path(context.cache_dir or context.workdir) / "reward_models"
-        return cache / f"{reward_model_key(spec.dataset_id, spec.seed, config.reward)}.pt"
+        return cache / f"{reward_model_key(spec.dataset_id, spec.seed, config.reward, spec.dataset_digest)}.pt"
 
 
 REPORT_STAGES = {"reward_model": ("fit_reward", "relabel", "normalise"), "offline_rl": ("dataset", "learner", "train")}

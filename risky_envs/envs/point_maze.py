@@ -17,7 +17,7 @@ from gymnasium_robotics.envs.maze.maps import RESET as MAZE_RESET
 from gymnasium_robotics.envs.maze.maze_v4 import MazeEnv
 from gymnasium_robotics.envs.maze.point_maze import PointMazeEnv
 
-from risky_envs._validation import check_choice, check_int, check_range
+from risky_envs._validation import check_box_action, check_choice, check_int, check_range
 from risky_envs.maps import FREE, GOAL, MAP_SETS, RISKY, START, WALL, Layout
 
 REWARD_TYPES = ("sparse", "dense")
@@ -120,7 +120,8 @@ class RiskyPointMazeEnv(PointMazeEnv, _MazeWithRiskyTiles):
     (drawn at every MuJoCo step, as in v1) and the maps are v1's.
 
     ## Action Space
-    ``Box(-1, 1, (2,), float32)``: the force on the ball along x and y (gear 100 N; the ball weighs 4.2 kg).
+    ``Box(-1, 1, (2,), float32)``: the force on the ball along x and y (gear 100 N; the ball weighs 4.2 kg). A
+    non-finite action is refused with a ``ValueError`` naming the env and the value (MuJoCo would run it as zero).
 
     ## Observation Space
     ``Box(low, high, (4,), float64)``: ``(x, y, vx, vy)``, the ball's position (m) and velocity (m/s), with
@@ -330,6 +331,7 @@ class RiskyPointMazeEnv(PointMazeEnv, _MazeWithRiskyTiles):
         return row, col
 
     def step(self, action):
+        check_box_action(self, action, 2)
         # The action is held for frame_skip physics steps; the episode ends at the first one that reaches the goal.
         for _ in range(self.frame_skip):
             obs = self._physics_step(action)
