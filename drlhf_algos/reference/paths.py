@@ -1,0 +1,89 @@
+"""The paths an exact policy takes from the start state, and whether a recorded path is one of them.
+
+A policy here is one of :mod:`.objectives`' or :mod:`.static_cvar`'s: ``start(mdp)`` gives its context (the
+static-CVaR threshold b0, else None), ``action_scores(s, context)`` its scores (A,) and ``advance(context, r)`` the
+context after a step with mean reward r. Paths are lists of observation labels, start included, as a run's
+observations carry them (:func:`~.mdp.state_labels`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .mdp import EmpiricalMDP
+
+TOLERANCE = 1e-6
+"""Actions whose score is within this of the best one count as prescribed too (exact ties of the objective)."""
+
+
+def _prescribed(policy, s: int, context, tolerance: float) -> np.ndarray:
+    scores = policy.action_scores(s, context)
+    return np.flatnonzero(scores >= scores.max() - tolerance)
+
+
+def nominal_path(policy, mdp: EmpiricalMDP) -> list[int]:
+    """The path with the env's noise off: the policy's action (the first of equal scores), then the most frequent
+    outcome of it, until a terminal outcome, a state without actions, or ``mdp.horizon`` steps."""
+    s, context, path = mdp.start, policy.start(mdp), [int(mdp.labels[mdp.start])]
+    for _ in range(mdp.horizon):
+        if not mdp.available[s].any():
+            break
+        a = int(np.argmax(policy.action_scores(s, context)))
+        found = mdp.outcomes(s, a)
+        o = found[np.argmax(mdp.prob[found])]
+        path.append(int(mdp.labels[mdp.next_state[o]]))
+        if mdp.terminal[o]:
+            break
+        s, context = int(mdp.next_state[o]), policy.advance(context, mdp.reward_mean[o])
+    return path
+
+
+def path_distribution(policy, mdp: EmpiricalMDP, min_probability: float = 1e-4) -> list[tuple[list[int], float]]:
+    """The paths of the policy under the empirical MDP's noise, most probable first, with their probabilities.
+
+    Branches are followed to the horizon; those below ``min_probability`` are dropped, so the probabilities add
+    up to the mass of the paths kept."""
+    frontier = [([int(mdp.labels[mdp.start])], mdp.start, policy.start(mdp), 1.0)]
+    done: dict[tuple[int, ...], float] = {}
+    for _ in range(mdp.horizon):
+        grown = []
+        for path, s, context, p in frontier:
+            if not mdp.available[s].any():
+                done[tuple(path)] = done.get(tuple(path), 0.0) + p
+                continue
+            a = int(np.argmax(policy.action_scores(s, context)))
+            for o in mdp.outcomes(s, a):
+                q = p * mdp.prob[o]
+                if q < min_probability:
+                    continue
+                step = [*path, int(mdp.labels[mdp.next_state[o]])]
+                if mdp.terminal[o]:
+                    done[tuple(step)] = done.get(tuple(step), 0.0) + q
+                else:
+                    grown.append((step, int(mdp.next_state[o]), policy.advance(context, mdp.reward_mean[o]), q))
+        frontier = grown
+    for path, _, _, p in frontier:  # cut off at the horizon
+        done[tuple(path)] = done.get(tuple(path), 0.0) + p
+    return sorted(((list(k), v) for k, v in done.items()), key=lambda item: -item[1])
+
+
+def follows(policy, mdp: EmpiricalMDP, path: list[int], tolerance: float = TOLERANCE) -> bool:
+    """Whether every step of ``path`` (labels, start first) is an outcome the empirical MDP gives to one of the
+    policy's prescribed actions there: the path is one the objective's optimal policy can take. A path through a
+    state or transition the data never shows does not follow."""
+    s = mdp.index(path[0]) if path else None
+    if s is None:
+        return False
+    context = policy.start(mdp)
+    for label in path[1:]:
+        target = mdp.index(label)
+        if target is None or not mdp.available[s].any():
+            return False
+        choices = []
+        for a in _prescribed(policy, s, context, tolerance):
+            choices += [o for o in mdp.outcomes(s, int(a)) if mdp.next_state[o] == target]
+        if not choices:
+            return False
+        o = choices[0]
+        s, context = target, policy.advance(context, mdp.reward_mean[o])
+    return True
