@@ -160,6 +160,9 @@ class RunExtras:
     """Walls, risky regions, start and goal, as ``task_geometry()`` of the risky envs returns them."""
     stage_seconds: dict[str, float] = field(default_factory=dict)
     """Seconds per stage (e.g. ``reward_model``, ``offline_rl``, ``evaluation``), shown below each table."""
+    objective_path: dict | None = None
+    """On grids: the path the run's objective prescribes (exact reference) and whether each recorded path followed
+    it (:mod:`drlhf_algos.methods.objective_path`); ``drlhf report`` shows "Followed its objective"."""
     other: dict = field(default_factory=dict)
     """Any other JSON-plain values, stored as they are."""
 

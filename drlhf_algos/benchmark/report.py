@@ -44,6 +44,7 @@ from drlhf_algos.benchmark.results import (
     load_results,
 )
 from drlhf_algos.evaluation import worst_fraction_mean
+from drlhf_algos.stats import mean_statistic, seed_episode_interval
 
 CVAR_FRACTION = 0.1
 STAGES = ("reward_model", "offline_rl", "evaluation")
@@ -71,6 +72,14 @@ REWARD_MODEL_NOTE = (
 )
 SUCCESS = Metric("success_rate", "Success rate", True)
 """Shown where every run of a table reports per-episode success."""
+FOLLOWED = Metric("followed_objective", "Followed its objective", True)
+"""Fraction of recorded paths that the run's objective prescribes (exact reference, ``extra["objective_path"]``);
+shown where every run of a table records it (grids)."""
+
+
+def _followed(record: RunRecord) -> np.ndarray | None:
+    found = (record.extra.get("objective_path") or {}).get("followed")
+    return np.asarray(found, dtype=float) if found else None
 
 
 def run_metrics(record: RunRecord) -> dict[str, float]:
@@ -84,6 +93,8 @@ def run_metrics(record: RunRecord) -> dict[str, float]:
     }
     if record.episode_successes is not None:
         out["success_rate"] = float(record.episode_successes.mean())
+    if _followed(record) is not None:
+        out["followed_objective"] = float(_followed(record).mean())
     return out
 
 
@@ -151,6 +162,8 @@ def _row_cells(runs: list[RunRecord], metrics: tuple[Metric, ...], reference) ->
 
     per_run = [run_metrics(r) for r in runs]
     found = intervals.cell_intervals(runs, success="success_rate" in (m.name for m in metrics))
+    if FOLLOWED in metrics:
+        found[FOLLOWED.name] = seed_episode_interval([_followed(r) for r in runs], mean_statistic, reps=intervals.REPS)
     if reference is not None:
         found.update(intervals.normalised_cells(found, reference))
         for run in per_run:
@@ -182,6 +195,7 @@ def build_tables(records: list[RunRecord], references: dict | None = None) -> li
         every_run = [r for runs in rows.values() for r in runs]
         reference = (references or {}).get(key.dataset_id)
         metrics = METRICS + ((SUCCESS,) if all(r.episode_successes is not None for r in every_run) else ())
+        metrics += (FOLLOWED,) if all(_followed(r) is not None for r in every_run) else ()
         metrics += NORMALISED if reference is not None else ()
         cells = [_row_cells(runs, metrics, reference) for runs in rows.values()]
         best = _best_metrics(cells, metrics)
@@ -276,7 +290,7 @@ BASE_CSV_COLUMNS = (
     "n_seeds",
     "seeds",
     "episodes_per_run_min",
-    *(f"{m.name}_{part}" for m in (*METRICS, SUCCESS, *NORMALISED) for part in CELL_PARTS),
+    *(f"{m.name}_{part}" for m in (*METRICS, SUCCESS, *NORMALISED, FOLLOWED) for part in CELL_PARTS),
     "wall_time_s_mean",
 )
 """The CSV's columns, followed by ``<stage>_s_mean`` for each stage any run reports (empty where a row has none)."""
@@ -292,7 +306,7 @@ def format_csv(tables: list[Table]) -> str:
         key = table.key
         for row in table.rows:
             metrics = []
-            for m in (*METRICS, SUCCESS, *NORMALISED):
+            for m in (*METRICS, SUCCESS, *NORMALISED, FOLLOWED):
                 s = row.cells.get(m.name)
                 parts = [repr(s.mean), repr(s.std), repr(s.low), repr(s.high), str(m.name in row.best)] if s else []
                 metrics += parts or [""] * 5

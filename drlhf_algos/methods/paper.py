@@ -19,6 +19,7 @@ import torch
 from drlhf_algos._atomic import write_json_atomic
 from drlhf_algos.benchmark.api import LearningCurve, RunContext, RunExtras, RunOutcome, RunSpec, config_hash
 from drlhf_algos.benchmark.config_tree import to_plain
+from drlhf_algos.methods.objective_path import objective_path, training_rewards
 from drlhf_algos.methods.presets import MethodConfig, method_config
 from drlhf_algos.methods.rollouts import OnlineRewardFn, PathRecorder, reward_map, task_geometry
 from drlhf_algos.offline import (
@@ -87,6 +88,9 @@ class PaperMethod:
             reward_map=None if labels is None else reward_map(data, labels.mean, labels.std),
             geometry=geometry,
             stage_seconds=stages,
+            objective_path=objective_path(
+                dataset, *training_rewards(config, data, labels, normaliser), config.offline, paths.paths, geometry
+            ),
             other={} if normaliser is None else {"reward_normalisation": normaliser.record()},
         )
         return RunOutcome.from_evaluation(result, extras)

@@ -94,6 +94,17 @@ def test_oracle_methods_learn_from_the_true_rewards_and_fit_no_reward_model(mina
         assert len(result["episode_rewards"]) == method_config("Oracle", "micro").evaluation.episodes
         assert "reward_normalisation" not in result["extra"] and "reward_map" not in result["extra"]
         assert not (tmp_path / result["key"] / "reward_model.pt").exists()
+        # the exact reference on the true reward: the expectation's optimal path is the short one (8 steps, against
+        # 12 round the risky cells), and a recorded path follows exactly where it is one the optimal policy takes
+        record, geometry = result["extra"]["objective_path"], result["extra"]["geometry"]
+        assert (record["objective"], record["reward"], record["converged"]) == ("expectation", "true", True)
+        prescribed = record["prescribed_path"]
+        assert prescribed[0] == geometry["start"] and prescribed[-1] == geometry["goal"] and len(prescribed) == 9
+        assert record["value"] == pytest.approx(0.99**7, abs=0.01)
+        assert len(record["followed"]) == len(result["extra"]["trajectories"])
+        for path, followed in zip(result["extra"]["trajectories"], record["followed"], strict=True):
+            assert followed if path == prescribed else True
+            assert not followed if len(path) == 51 else True  # a path that never reached the goal is not optimal
     assert not (tmp_path / "cache" / "reward_models").exists()
     with pytest.raises(ValueError, match="unknown override 'reward.steps'"):
         run_sweep([_spec("Oracle", **{"reward.steps": 3})], str(tmp_path / "bad"), progress=False)

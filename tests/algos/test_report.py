@@ -344,3 +344,20 @@ def test_a_success_column_where_every_run_reports_success(tmp_path):
     path.write_text(json.dumps({**bad, "episode_successes": [1, 0, 1, 0]}))
     with pytest.raises(ResultsError, match="field 'episode_successes' must be a list of 4 booleans"):
         load_results(root)
+
+
+def test_a_followed_column_where_every_run_records_its_objective_path(tmp_path):
+    """Per run: the fraction of recorded paths that followed the exact reference; per row: the mean over seeds."""
+    root = tmp_path / "results"
+    for seed, followed in ((0, [True, False, False, False]), (1, [True, True, True, True])):
+        _write_run(root, "D-RLHF", seed, [1.0] * 4, [0.0] * 4, extra={"objective_path": {"followed": followed}})
+    _write_run(root, "RLHF", 0, [1.0] * 4, [0.0] * 4, preset="paper")  # another table, without the record
+    tables = build_tables(load_results(root))
+    cells = {(t.key.preset, r.method): r.cells for t in tables for r in t.rows}
+    followed = cells[("quick", "D-RLHF")]["followed_objective"]
+    assert followed.mean == 0.625 and followed.std == 0.375 and followed.low <= 0.625 <= followed.high
+    assert "followed_objective" not in cells[("paper", "RLHF")]
+    markdown = format_markdown(tables)
+    assert markdown.count("Followed its objective") == 1
+    rows = {r["preset"]: r for r in csv.DictReader(format_csv(tables).splitlines())}
+    assert float(rows["quick"]["followed_objective_mean"]) == 0.625 and rows["paper"]["followed_objective_mean"] == ""
