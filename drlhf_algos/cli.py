@@ -101,6 +101,12 @@ def _diagnose(args) -> int:
     return 0
 
 
+def _objective_paths(args) -> int:
+    from drlhf_algos.methods.objective_report import run_objective_paths
+
+    return run_objective_paths(args)
+
+
 def _add_diagnose_parser(sub) -> None:
     from drlhf_algos.reward.items import ITEMISATIONS
 
@@ -159,6 +165,10 @@ def build_parser() -> argparse.ArgumentParser:
     methods.add_argument("--preset", choices=PRESETS, default="quick", help="preset of --config (default: quick)")
     methods.set_defaults(func=_methods)
     _add_diagnose_parser(sub)
+    paths = sub.add_parser("objective-paths", help="how often each Gridworld run took its objective's exact path")
+    paths.add_argument("results", nargs="+", metavar="RESULTS_DIR", help="results folders written by `drlhf bench`")
+    paths.add_argument("--out", metavar="DIR", help="also write table.md and runs.csv there")
+    paths.set_defaults(func=_objective_paths)
     return parser
 
 

@@ -41,22 +41,27 @@ def cell_labels(positions: list[list[float]], n_cols: int) -> list[int]:
     return [int(y) * n_cols + int(x) for x, y in positions]
 
 
-def objective_path(dataset, mean, std, reward: str, offline, trajectories, geometry) -> dict | None:
-    """The record described in the module docstring, or None off a grid. ``offline`` is the learner's config
-    (objective, ``cvar_alpha``, ``gamma``; CQL is the expectation); ``trajectories`` the recorded ``[x, y]`` paths."""
+def prescribed_policy(dataset, mean, std, offline):
+    """(empirical MDP, exact optimal policy) of the learner config ``offline``'s objective (``objective``,
+    ``cvar_alpha``, ``gamma``; CQL, which has no ``objective``, is the expectation) under rewards ``mean``/``std``."""
+    mdp = EmpiricalMDP.from_dataset(dataset, mean, offline.gamma, reward_std=std)
+    return mdp, solve(mdp, getattr(offline, "objective", "expectation"), getattr(offline, "cvar_alpha", 1.0))
+
+
+def objective_path(dataset, mean, std, reward: str, offline, trajectories, geometry, solved=None) -> dict | None:
+    """The record described in the module docstring, or None off a grid; ``trajectories`` are the recorded
+    ``[x, y]`` paths, ``solved`` a :func:`prescribed_policy` already computed for the same inputs."""
     if geometry is None or geometry.get("kind") != "grid" or not dataset.discrete:
         return None
+    mdp, policy = solved or prescribed_policy(dataset, mean, std, offline)
     objective = getattr(offline, "objective", "expectation")
-    alpha = getattr(offline, "cvar_alpha", 1.0)
-    mdp = EmpiricalMDP.from_dataset(dataset, mean, offline.gamma, reward_std=std)
-    policy = solve(mdp, objective, alpha)
     n_cols = int(geometry["n_cols"])
     followed = [follows(policy, mdp, cell_labels(path, n_cols)) for path in trajectories or []]
     paths = path_distribution(policy, mdp)[:N_PATHS]
     return {
         "objective": objective,
         "reward": reward,
-        "cvar_alpha": alpha if objective != "expectation" else None,
+        "cvar_alpha": getattr(offline, "cvar_alpha", None) if objective != "expectation" else None,
         "value": policy.value(mdp),
         "converged": bool(policy.converged),
         "prescribed_path": cell_positions(nominal_path(policy, mdp), n_cols),
@@ -66,4 +71,4 @@ def objective_path(dataset, mean, std, reward: str, offline, trajectories, geome
     }
 
 
-__all__ = ["cell_labels", "cell_positions", "objective_path", "training_rewards"]
+__all__ = ["cell_labels", "cell_positions", "objective_path", "prescribed_policy", "training_rewards"]

@@ -1,0 +1,164 @@
+"""``drlhf objective-paths``: how often each Gridworld run of a results folder took its objective's prescribed path.
+
+A run that recorded ``extra["objective_path"]`` is read as it is. For an older run the record is computed here,
+without training, from its dataset (which must be installed) and what its ``result.json`` holds: the Oracles' true
+rewards exactly; for methods with a reward model, the run's reward map (per state: the mean of the per-step means
+over the transitions from it, and the model's spread there, normalised with the run's recorded normalisation),
+which stands in for the per-transition rewards the learner saw. That approximation is named in the ``reward``
+column ("reward map").
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import io
+import json
+import sys
+import types
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+
+from drlhf_algos._atomic import write_text_atomic
+from drlhf_algos.benchmark.results import ResultsError, RunRecord, load_results
+from drlhf_algos.methods.objective_path import objective_path, prescribed_policy
+from drlhf_algos.reference import state_labels
+
+
+def _dataset(dataset_id: str):
+    from drlhf_algos.offline import OfflineDataset
+    from drlhf_algos.preferences import from_minari
+
+    data = from_minari(dataset_id)
+    dataset = OfflineDataset(
+        data.observations, data.actions, data.next_observations(), data.terminations, data.truncations
+    )
+    return data, dataset
+
+
+def run_rewards(record: RunRecord, config: dict, data) -> tuple[np.ndarray, np.ndarray, str]:
+    """(mean, std, name) per transition of the reward the run's learner trained on, from its ``result.json``
+    (``config``: its resolved config) and its dataset ``data``; see the module docstring."""
+    if config.get("reward") is None:
+        if data.privileged is None or data.privileged.rewards is None:
+            raise ResultsError(f"{record.path}: an Oracle run, but {record.dataset_id} records no true rewards")
+        return np.asarray(data.privileged.rewards, float), np.zeros(data.num_transitions), "true"
+    found, norm = record.extra.get("reward_map"), record.extra.get("reward_normalisation")
+    if not found or not norm:
+        raise ResultsError(f"{record.path}: fields 'extra.reward_map' and 'extra.reward_normalisation' are needed")
+    by_state = {s: (m, sd) for s, m, sd in zip(found["state"], found["mean"], found["std"], strict=True)}
+    states = state_labels(data.observations)
+    mean = (np.array([by_state[s][0] for s in states]) - norm["offset"]) / norm["scale"]
+    if config.get("sample_rewards"):
+        return mean, np.array([by_state[s][1] for s in states]) / norm["scale"], "reward map, Gaussian"
+    return mean, np.zeros_like(mean), "reward map, mean"
+
+
+def _touches_risky(path, geometry) -> bool:
+    boxes = [r["box"] for r in geometry.get("risky", []) if "box" in r]
+    return any(x0 <= x < x1 and y0 <= y < y1 for x, y in path for x0, y0, x1, y1 in boxes)
+
+
+class _Solver:
+    """Records for older runs; datasets and exact policies cached, so runs that share them solve once."""
+
+    def __init__(self):
+        self.data, self.policies = {}, {}
+
+    def __call__(self, record: RunRecord) -> dict:
+        config = json.loads(record.path.read_text())["spec"].get("config") or {}
+        if "offline" not in config:
+            raise ResultsError(f"{record.path}: field 'spec.config.offline' is needed (a run of a paper method)")
+        if record.dataset_id not in self.data:
+            self.data[record.dataset_id] = _dataset(record.dataset_id)
+        data, dataset = self.data[record.dataset_id]
+        mean, std, name = run_rewards(record, config, data)
+        offline = types.SimpleNamespace(**config["offline"])
+        digest = hashlib.sha256(mean.tobytes() + std.tobytes()).hexdigest()
+        key = (record.dataset_id, getattr(offline, "objective", "q"), getattr(offline, "cvar_alpha", 1.0), digest)
+        if key not in self.policies:
+            self.policies[key] = prescribed_policy(dataset, mean, std, offline)
+        trajectories, geometry = record.extra.get("trajectories") or [], record.extra["geometry"]
+        return objective_path(dataset, mean, std, name, offline, trajectories, geometry, self.policies[key])
+
+
+def collect(results_dirs: list[str]) -> list[dict]:
+    """One row per Gridworld run (``extra.geometry.kind == "grid"``) of the folders: its spec, its objective path
+    record (recorded, or computed as the module docstring says) and which paths touched a risky cell."""
+    solver, rows = _Solver(), []
+    for folder in results_dirs:
+        for record in load_results(folder):
+            geometry = record.extra.get("geometry") or {}
+            if geometry.get("kind") != "grid":
+                continue
+            found = record.extra.get("objective_path") or solver(record)
+            rows.append(
+                {
+                    "dataset_id": record.dataset_id,
+                    "method": record.row_label,
+                    "seed": record.seed,
+                    "preset": record.preset,
+                    **found,
+                    "prescribed_risky": _touches_risky(found["prescribed_path"], geometry),
+                    "taken_risky": [_touches_risky(p, geometry) for p in record.extra.get("trajectories") or []],
+                }
+            )
+    return rows
+
+
+def _fraction(values) -> str:
+    return f"{np.mean(values):.2f}" if len(values) else "-"
+
+
+def format_markdown(rows: list[dict]) -> str:
+    """Per (dataset, preset, method): objective, reward, the prescribed path (risky / safe, per seed) and the
+    fraction of recorded paths that followed it (per seed and over all)."""
+    groups = defaultdict(list)
+    for row in sorted(rows, key=lambda r: (r["dataset_id"], r["preset"], r["method"], r["seed"])):
+        groups[(row["dataset_id"], row["preset"], row["method"])].append(row)
+    lines = [
+        "| dataset | preset | method | objective | reward | seeds | prescribed | followed per seed | followed |",
+        "|---|---|---|---|---|---|---|---|---:|",
+    ]
+    for (dataset_id, preset, method), runs in groups.items():
+        first = runs[0]
+        prescribed = "/".join("risky" if r["prescribed_risky"] else "safe" for r in runs)
+        per_seed = " / ".join(_fraction(r["followed"]) for r in runs)
+        every = [f for r in runs for f in r["followed"]]
+        seeds = " ".join(str(r["seed"]) for r in runs)
+        objective = first["objective"] + (f" {first['cvar_alpha']}" if first.get("cvar_alpha") else "")
+        lines.append(
+            f"| {dataset_id} | {preset} | {method} | {objective} | {first['reward']} | {seeds} | {prescribed} | "
+            f"{per_seed} | {_fraction(every)} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def format_csv(rows: list[dict]) -> str:
+    """One row per run: spec, objective, reward, value, whether the prescribed path is risky, followed fraction."""
+    out = io.StringIO()
+    fields = ["dataset_id", "preset", "method", "seed", "objective", "reward", "value", "converged"]
+    writer = csv.writer(out, lineterminator="\n")
+    writer.writerow([*fields, "prescribed_risky", "followed_fraction", "taken_risky_fraction", "n_paths"])
+    for r in sorted(rows, key=lambda r: (r["dataset_id"], r["preset"], r["method"], r["seed"])):
+        followed = _fraction(r["followed"]) if r["followed"] else ""
+        taken = _fraction(r["taken_risky"]) if r["taken_risky"] else ""
+        writer.writerow([*(r[f] for f in fields), r["prescribed_risky"], followed, taken, len(r["followed"])])
+    return out.getvalue()
+
+
+def run_objective_paths(args) -> int:
+    """The CLI verb: print the Markdown table; with ``--out``, write ``table.md`` and ``runs.csv`` there."""
+    try:
+        rows = collect(args.results)
+    except ResultsError as exc:
+        print(f"drlhf objective-paths: error: {exc}", file=sys.stderr)
+        return 2
+    markdown = format_markdown(rows)
+    if args.out:
+        write_text_atomic(Path(args.out) / "table.md", markdown)
+        write_text_atomic(Path(args.out) / "runs.csv", format_csv(rows))
+    print(markdown, end="")
+    return 0
