@@ -168,6 +168,11 @@ def build_parser() -> argparse.ArgumentParser:
     paths = sub.add_parser("objective-paths", help="how often each Gridworld run took its objective's exact path")
     paths.add_argument("results", nargs="+", metavar="RESULTS_DIR", help="results folders written by `drlhf bench`")
     paths.add_argument("--out", metavar="DIR", help="also write table.md and runs.csv there")
+    paths.add_argument(
+        "--sigma-check",
+        metavar="RUNS_JSON",
+        help="instead: the exact path of each cell of a sigma check's runs.json, means from RESULTS_DIR's D-RLHF runs",
+    )
     paths.set_defaults(func=_objective_paths)
     return parser
 

@@ -149,9 +149,83 @@ def format_csv(rows: list[dict]) -> str:
     return out.getvalue()
 
 
+def sigma_check_rows(runs_json: str, results_dir: str) -> list[dict]:
+    """The exact reference for the hand-set-sigma check (:mod:`drlhf_algos.methods.sigma_check`) of ``runs_json``.
+
+    Its learner trains static CVaR on D-RLHF's normalised mean with std ``sigma_safe`` (``ratio * sigma_safe`` on
+    risky transitions). The mean is taken from the reward map of the D-RLHF run with the same dataset and seed in
+    ``results_dir`` (one model: same reward config and seed), so each row also gives the ``sigma_safe`` that mean
+    implies (``sigma_for_switch``), to show how close the map's mean is to the one the check used.
+    """
+    from drlhf_algos.methods.sigma_check import path_weights, reference_paths, sigma_for_switch
+
+    runs = json.loads(Path(runs_json).read_text())
+    records = {(r.dataset_id, r.seed): r for r in load_results(results_dir) if r.method == "D-RLHF"}
+    data_cache, rows = {}, []
+    for name, run in sorted(runs.items()):
+        dataset_id, seed = name.rsplit(":", 1)
+        record = records.get((dataset_id, int(seed)))
+        if record is None:
+            raise ResultsError(f"{runs_json}: {name} has no D-RLHF run of that dataset and seed in {results_dir}")
+        config = json.loads(record.path.read_text())["spec"]["config"]
+        data, dataset = data_cache.setdefault(dataset_id, _dataset(dataset_id))
+        mean, _, _ = run_rewards(record, config, data)
+        offline, risky = types.SimpleNamespace(**config["offline"]), data.privileged.costs > 0
+        weights = {k: path_weights(mean, risky, v, offline.gamma) for k, v in reference_paths(data).items()}
+        implied = sigma_for_switch(weights["risky"], weights["safe"], offline.cvar_alpha)
+        for row in run["rows"]:
+            std = np.where(risky, row["ratio"] * row["sigma_safe"], row["sigma_safe"])
+            found = objective_path(
+                dataset, mean, std, "reward map, hand-set std", offline, [], record.extra["geometry"]
+            )
+            rows.append(
+                {
+                    "layout": run["layout"],
+                    "seed": run["seed"],
+                    "ratio": row["ratio"],
+                    "sigma_safe": row["sigma_safe"],
+                    "sigma_safe_of_map": implied,
+                    "closed_form": "safe" if row["cvar_safe"] > row["cvar_risky"] else "risky",
+                    "exact": "risky" if _touches_risky(found["prescribed_path"], record.extra["geometry"]) else "safe",
+                    "observed": "safe" if row["safe_path"] > 0.5 else "risky",
+                }
+            )
+    return rows
+
+
+def format_sigma_check(rows: list[dict]) -> str:
+    """Markdown: one row per (layout, seed, ratio) with the three answers."""
+    lines = [
+        "| layout | seed | ratio | sigma_safe (check / map) | closed form | exact reference | learner | "
+        "learner = exact |",
+        "|---|---:|---:|---|---|---|---|---|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r['layout']} | {r['seed']} | {r['ratio']:g} | {r['sigma_safe']:.2f} / {r['sigma_safe_of_map']:.2f} "
+            f"| {r['closed_form']} | {r['exact']} | {r['observed']} | {'yes' if r['observed'] == r['exact'] else 'no'} "
+            "|"
+        )
+    agree = sum(r["observed"] == r["exact"] for r in rows)
+    same = sum(r["closed_form"] == r["exact"] for r in rows)
+    lines += [
+        "",
+        f"Learner takes the exact reference's path in {agree} of {len(rows)} cells; the exact reference and the "
+        f"closed form agree in {same} of {len(rows)}.",
+    ]
+    return "\n".join(lines) + "\n"
+
+
 def run_objective_paths(args) -> int:
-    """The CLI verb: print the Markdown table; with ``--out``, write ``table.md`` and ``runs.csv`` there."""
+    """The CLI verb: print the Markdown table; with ``--out``, write ``table.md`` and ``runs.csv`` there. With
+    ``--sigma-check RUNS_JSON``, the sigma check's table instead (``sigma_check.md``), means from the first folder."""
     try:
+        if args.sigma_check:
+            markdown = format_sigma_check(sigma_check_rows(args.sigma_check, args.results[0]))
+            if args.out:
+                write_text_atomic(Path(args.out) / "sigma_check.md", markdown)
+            print(markdown, end="")
+            return 0
         rows = collect(args.results)
     except ResultsError as exc:
         print(f"drlhf objective-paths: error: {exc}", file=sys.stderr)

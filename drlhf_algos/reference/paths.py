@@ -68,22 +68,44 @@ def path_distribution(policy, mdp: EmpiricalMDP, min_probability: float = 1e-4) 
 
 
 def follows(policy, mdp: EmpiricalMDP, path: list[int], tolerance: float = TOLERANCE) -> bool:
-    """Whether every step of ``path`` (labels, start first) is an outcome the empirical MDP gives to one of the
-    policy's prescribed actions there: the path is one the objective's optimal policy can take. A path through a
-    state or transition the data never shows does not follow."""
+    """Whether ``path`` (labels, start first) is one the objective's optimal policy can take.
+
+    Each step must be an outcome the empirical MDP gives to one of the prescribed actions there. Otherwise, where the
+    data's outcomes from that state are all deterministic, the step is a deviation. Where they are not (a noisy
+    state), the step may be an outcome of the noise that the data did not record for the prescribed action: it is a
+    deviation only where it is another action's most frequent outcome; else it is not judged, and the threshold
+    moves by the prescribed action's mean reward. A path into a state the data never shows is judged up to there."""
     s = mdp.index(path[0]) if path else None
     if s is None:
         return False
     context = policy.start(mdp)
     for label in path[1:]:
-        target = mdp.index(label)
-        if target is None or not mdp.available[s].any():
+        if not mdp.available[s].any():
             return False
-        choices = []
-        for a in _prescribed(policy, s, context, tolerance):
-            choices += [o for o in mdp.outcomes(s, int(a)) if mdp.next_state[o] == target]
-        if not choices:
+        target, prescribed = mdp.index(label), _prescribed(policy, s, context, tolerance)
+        choices = [o for a in prescribed for o in mdp.outcomes(s, int(a)) if mdp.next_state[o] == target]
+        if choices:
+            s, context = target, policy.advance(context, mdp.reward_mean[choices[0]])
+            continue
+        if not _noisy(mdp, s) or _most_frequent_of_another(mdp, s, target):
             return False
-        o = choices[0]
-        s, context = target, policy.advance(context, mdp.reward_mean[o])
+        if target is None:
+            return True
+        outcomes = mdp.outcomes(s, int(prescribed[0]))
+        reward = float(np.sum(mdp.prob[outcomes] * mdp.reward_mean[outcomes]))
+        s, context = target, policy.advance(context, reward)
     return True
+
+
+def _most_frequent_of_another(mdp: EmpiricalMDP, s: int, target: int | None) -> bool:
+    """Whether ``target`` is a most frequent outcome (ties included) of some action at s."""
+    for o in np.flatnonzero((mdp.state == s) & (mdp.next_state == target)):
+        if mdp.prob[o] >= mdp.prob[mdp.outcomes(s, int(mdp.action[o]))].max():
+            return True
+    return False
+
+
+def _noisy(mdp: EmpiricalMDP, s: int) -> bool:
+    """Whether some action at s has more than one outcome in the data."""
+    actions = mdp.action[mdp.state == s]
+    return len(actions) > len(np.unique(actions))

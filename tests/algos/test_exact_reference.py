@@ -51,6 +51,9 @@ def test_two_path_chain_expectation_takes_the_risky_path():
     paths = {tuple(p): q for p, q in path_distribution(policy, mdp)}
     assert paths == pytest.approx({(0, 1, 3): 0.8, (0, 1, 4): 0.2})
     assert follows(policy, mdp, [0, 1, 4]) and not follows(policy, mdp, [0, 2, 5])
+    # state 1 is noisy in the data (two outcomes), so an unrecorded step from it is not judged; state 0 is not, so
+    # an unrecorded step from it is a deviation
+    assert follows(policy, mdp, [0, 1, 5]) and not follows(policy, mdp, [0, 0, 1, 3])
 
 
 def test_two_path_chain_static_cvar_threshold_and_path():
