@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 
 from drlhf_algos.cli import main as drlhf
@@ -67,3 +68,41 @@ def test_an_oracle_run_follows_on_the_short_path_only(minari_root, tmp_path, mon
     assert drlhf(["objective-paths", str(tmp_path / "bad")]) == 2
     err = capsys.readouterr().err
     assert str(bad) in err and "'extra.reward_map'" in err
+
+
+def test_sigma_check_cells_get_the_exact_path_from_the_d_rlhf_runs_reward_map(minari_root, tmp_path, monkeypatch):
+    """A D-RLHF run's reward map (here: the true reward per state, cost-normalised) gives the check's mean; with
+    sigma_safe set for a closed-form switch at ratio 3 on that mean, the exact reference takes the risky path at
+    ratio 0 and the safe one at ratio 4, as the closed form does."""
+    import gymnasium as gym
+
+    from drlhf_algos.methods.objective_report import format_sigma_check, sigma_check_rows
+    from drlhf_algos.methods.sigma_check import path_weights, sigma_for_switch
+    from drlhf_algos.offline.normalise import fit_normaliser
+
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(minari_root))
+    data = from_minari(DATASET)
+    geometry = gym.make("risky_envs:RiskyGridworld-v0", layout=1).unwrapped.task_geometry()
+    states = state_labels(data.observations)
+    unique = np.unique(states)
+    by_state = np.array([data.privileged.rewards[states == s].mean() for s in unique])
+    mean = by_state[np.searchsorted(unique, states)]
+    normaliser = fit_normaliser(mean, "cost")
+    reward_map = {"state": unique.tolist(), "mean": by_state.tolist(), "std": [0.1] * len(unique), "count": []}
+    offline = {"gamma": 0.99, "cvar_alpha": 0.1, "objective": "static_cvar"}
+    config = {"reward": {"class": "DistributionalConfig"}, "offline": offline, "sample_rewards": True}
+    extra = {"geometry": geometry, "reward_map": reward_map, "reward_normalisation": normaliser.record()}
+    _write(tmp_path / "results", "D-RLHF", 0, config, extra)
+    risky = data.privileged.costs > 0
+    weights = {k: path_weights(normaliser(mean), risky, v, 0.99) for k, v in reference_paths(data).items()}
+    sigma = sigma_for_switch(weights["risky"], weights["safe"], 0.1)
+    rows = []
+    for ratio in (0.0, 4.0):
+        cvar = {f"cvar_{k}": w.cvar(sigma, ratio, 0.1) for k, w in weights.items()}
+        rows.append({"ratio": ratio, "sigma_safe": sigma, "safe_path": 0.0, **cvar})
+    runs = tmp_path / "runs.json"
+    runs.write_text(json.dumps({f"{DATASET}:0": {"layout": "v0-1", "seed": 0, "rows": rows}}))
+    found = sigma_check_rows(str(runs), str(tmp_path / "results"))
+    assert [(r["closed_form"], r["exact"], r["observed"]) for r in found] == [("risky",) * 3, ("safe", "safe", "risky")]
+    assert found[0]["sigma_safe_of_map"] == pytest.approx(sigma)
+    assert "takes the exact reference's path in 1 of 2 cells" in format_sigma_check(found)
