@@ -4,7 +4,8 @@ On a grid (one-hot observations, discrete actions) :func:`objective_path` solves
 dataset's empirical MDP (:mod:`drlhf_algos.reference`) for the reward its learner trained on
 (:func:`training_rewards`), and checks each recorded evaluation path against it: a path *follows* where every step
 is an outcome the data gives to an action the objective prescribes there. The record goes into ``result.json`` as
-``extra["objective_path"]``; ``drlhf report`` shows the mean of ``followed`` as "Followed its objective".
+``extra["objective_path"]``; ``drlhf report`` shows the mean of ``followed`` as "Followed its objective". For
+static CVaR it also holds the exact threshold b at each decision of the prescribed path (b0 first).
 """
 
 from __future__ import annotations
@@ -57,14 +58,16 @@ def objective_path(dataset, mean, std, reward: str, offline, trajectories, geome
     objective = getattr(offline, "objective", "expectation")
     n_cols = int(geometry["n_cols"])
     followed = [follows(policy, mdp, cell_labels(path, n_cols)) for path in trajectories or []]
-    paths = path_distribution(policy, mdp)[:N_PATHS]
+    paths, thresholds = path_distribution(policy, mdp)[:N_PATHS], []
+    nominal = nominal_path(policy, mdp, thresholds)
     return {
         "objective": objective,
         "reward": reward,
         "cvar_alpha": getattr(offline, "cvar_alpha", None) if objective != "expectation" else None,
         "value": policy.value(mdp),
         "converged": bool(policy.converged),
-        "prescribed_path": cell_positions(nominal_path(policy, mdp), n_cols),
+        "prescribed_path": cell_positions(nominal, n_cols),
+        "thresholds": thresholds if objective == "static_cvar" else None,
         "prescribed_paths": [{"path": cell_positions(p, n_cols), "probability": q} for p, q in paths],
         "followed": followed,
         "followed_fraction": float(np.mean(followed)) if followed else None,

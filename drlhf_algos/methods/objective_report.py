@@ -158,6 +158,8 @@ def sigma_check_rows(runs_json: str, results_dir: str) -> list[dict]:
     implies (``sigma_for_switch``), to show how close the map's mean is to the one the check used.
     """
     from drlhf_algos.methods.sigma_check import path_weights, reference_paths, sigma_for_switch
+    from drlhf_algos.offline import GaussianRewards
+    from drlhf_algos.offline.static_cvar import threshold_range_from_data
 
     runs = json.loads(Path(runs_json).read_text())
     records = {(r.dataset_id, r.seed): r for r in load_results(results_dir) if r.method == "D-RLHF"}
@@ -178,6 +180,9 @@ def sigma_check_rows(runs_json: str, results_dir: str) -> list[dict]:
             found = objective_path(
                 dataset, mean, std, "reward map, hand-set std", offline, [], record.extra["geometry"]
             )
+            source = GaussianRewards(mean, std)  # the learner's threshold range, as make_learner derives it
+            low, high = threshold_range_from_data(dataset, source, offline.gamma, seed=int(seed))
+            scaled = [2 * (b - low) / (high - low) - 1 for b in found["thresholds"]]
             rows.append(
                 {
                     "layout": run["layout"],
@@ -188,6 +193,10 @@ def sigma_check_rows(runs_json: str, results_dir: str) -> list[dict]:
                     "closed_form": "safe" if row["cvar_safe"] > row["cvar_risky"] else "risky",
                     "exact": "risky" if _touches_risky(found["prescribed_path"], record.extra["geometry"]) else "safe",
                     "observed": "safe" if row["safe_path"] > 0.5 else "risky",
+                    "b0": found["thresholds"][0],
+                    "threshold_range": (low, high),
+                    "clamped": sum(abs(x) > 1 for x in scaled),
+                    "decisions": len(scaled),
                 }
             )
     return rows
@@ -197,14 +206,15 @@ def format_sigma_check(rows: list[dict]) -> str:
     """Markdown: one row per (layout, seed, ratio) with the three answers."""
     lines = [
         "| layout | seed | ratio | sigma_safe (check / map) | closed form | exact reference | learner | "
-        "learner = exact |",
-        "|---|---:|---:|---|---|---|---|---|",
+        "learner = exact | exact b0 | learner's threshold range | exact b outside it |",
+        "|---|---:|---:|---|---|---|---|---|---:|---|---|",
     ]
     for r in rows:
         lines.append(
             f"| {r['layout']} | {r['seed']} | {r['ratio']:g} | {r['sigma_safe']:.2f} / {r['sigma_safe_of_map']:.2f} "
             f"| {r['closed_form']} | {r['exact']} | {r['observed']} | {'yes' if r['observed'] == r['exact'] else 'no'} "
-            "|"
+            f"| {r['b0']:.1f} | [{r['threshold_range'][0]:.1f}, {r['threshold_range'][1]:.1f}] "
+            f"| {r['clamped']} of {r['decisions']} decisions |"
         )
     agree = sum(r["observed"] == r["exact"] for r in rows)
     same = sum(r["closed_form"] == r["exact"] for r in rows)

@@ -21,11 +21,14 @@ def _prescribed(policy, s: int, context, tolerance: float) -> np.ndarray:
     return np.flatnonzero(scores >= scores.max() - tolerance)
 
 
-def nominal_path(policy, mdp: EmpiricalMDP) -> list[int]:
+def nominal_path(policy, mdp: EmpiricalMDP, contexts: list | None = None) -> list[int]:
     """The path with the env's noise off: the policy's action (the first of equal scores), then the most frequent
-    outcome of it, until a terminal outcome, a state without actions, or ``mdp.horizon`` steps."""
+    outcome of it, until a terminal outcome, a state without actions, or ``mdp.horizon`` steps. ``contexts``, if
+    given, receives the policy's context at each state it acts in (the static-CVaR threshold, else None)."""
     s, context, path = mdp.start, policy.start(mdp), [int(mdp.labels[mdp.start])]
     for _ in range(mdp.horizon):
+        if contexts is not None:
+            contexts.append(context)
         if not mdp.available[s].any():
             break
         a = int(np.argmax(policy.action_scores(s, context)))
