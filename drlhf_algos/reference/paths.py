@@ -14,6 +14,9 @@ from .mdp import EmpiricalMDP
 
 TOLERANCE = 1e-6
 """Actions whose score is within this of the best one count as prescribed too (exact ties of the objective)."""
+MAX_UNJUDGED = 2
+"""Steps of one path that :func:`follows` may leave unjudged (noise outcomes the data did not record); more is
+unlikely noise (a random action is rare), so such a path does not follow."""
 
 
 def _prescribed(policy, s: int, context, tolerance: float) -> np.ndarray:
@@ -74,14 +77,14 @@ def follows(policy, mdp: EmpiricalMDP, path: list[int], tolerance: float = TOLER
     """Whether ``path`` (labels, start first) is one the objective's optimal policy can take.
 
     Each step must be an outcome the empirical MDP gives to one of the prescribed actions there. Otherwise, where the
-    data's outcomes from that state are all deterministic, the step is a deviation. Where they are not (a noisy
-    state), the step may be an outcome of the noise that the data did not record for the prescribed action: it is a
-    deviation only where it is another action's most frequent outcome; else it is not judged, and the threshold
+    prescribed action's outcomes in the data are deterministic, the step is a deviation. Where they are not (noise),
+    the step may be an outcome of the noise that the data did not record: it is a deviation where it is another
+    action's most frequent outcome; else it is not judged (at most :data:`MAX_UNJUDGED` per path), and the threshold
     moves by the prescribed action's mean reward. A path into a state the data never shows is judged up to there."""
     s = mdp.index(path[0]) if path else None
     if s is None:
         return False
-    context = policy.start(mdp)
+    context, unjudged = policy.start(mdp), 0
     for label in path[1:]:
         if not mdp.available[s].any():
             return False
@@ -90,11 +93,12 @@ def follows(policy, mdp: EmpiricalMDP, path: list[int], tolerance: float = TOLER
         if choices:
             s, context = target, policy.advance(context, mdp.reward_mean[choices[0]])
             continue
-        if not _noisy(mdp, s) or _most_frequent_of_another(mdp, s, target):
+        outcomes = mdp.outcomes(s, int(prescribed[0]))
+        unjudged += 1
+        if len(outcomes) < 2 or unjudged > MAX_UNJUDGED or _most_frequent_of_another(mdp, s, target):
             return False
         if target is None:
             return True
-        outcomes = mdp.outcomes(s, int(prescribed[0]))
         reward = float(np.sum(mdp.prob[outcomes] * mdp.reward_mean[outcomes]))
         s, context = target, policy.advance(context, reward)
     return True
@@ -106,9 +110,3 @@ def _most_frequent_of_another(mdp: EmpiricalMDP, s: int, target: int | None) -> 
         if mdp.prob[o] >= mdp.prob[mdp.outcomes(s, int(mdp.action[o]))].max():
             return True
     return False
-
-
-def _noisy(mdp: EmpiricalMDP, s: int) -> bool:
-    """Whether some action at s has more than one outcome in the data."""
-    actions = mdp.action[mdp.state == s]
-    return len(actions) > len(np.unique(actions))
