@@ -23,7 +23,7 @@ import numpy as np
 
 from drlhf_algos._atomic import write_text_atomic
 from drlhf_algos.benchmark.results import ResultsError, RunRecord, load_results
-from drlhf_algos.methods.objective_path import objective_path, prescribed_policy
+from drlhf_algos.methods.objective_path import cell_positions, objective_path, prescribed_policy
 from drlhf_algos.reference import state_labels
 
 
@@ -158,8 +158,6 @@ def sigma_check_rows(runs_json: str, results_dir: str) -> list[dict]:
     implies (``sigma_for_switch``), to show how close the map's mean is to the one the check used.
     """
     from drlhf_algos.methods.sigma_check import path_weights, reference_paths, sigma_for_switch
-    from drlhf_algos.offline import GaussianRewards
-    from drlhf_algos.offline.static_cvar import threshold_range_from_data
 
     runs = json.loads(Path(runs_json).read_text())
     records = {(r.dataset_id, r.seed): r for r in load_results(results_dir) if r.method == "D-RLHF"}
@@ -177,12 +175,6 @@ def sigma_check_rows(runs_json: str, results_dir: str) -> list[dict]:
         implied = sigma_for_switch(weights["risky"], weights["safe"], offline.cvar_alpha)
         for row in run["rows"]:
             std = np.where(risky, row["ratio"] * row["sigma_safe"], row["sigma_safe"])
-            found = objective_path(
-                dataset, mean, std, "reward map, hand-set std", offline, [], record.extra["geometry"]
-            )
-            source = GaussianRewards(mean, std)  # the learner's threshold range, as make_learner derives it
-            low, high = threshold_range_from_data(dataset, source, offline.gamma, seed=int(seed))
-            scaled = [2 * (b - low) / (high - low) - 1 for b in found["thresholds"]]
             rows.append(
                 {
                     "layout": run["layout"],
@@ -191,37 +183,78 @@ def sigma_check_rows(runs_json: str, results_dir: str) -> list[dict]:
                     "sigma_safe": row["sigma_safe"],
                     "sigma_safe_of_map": implied,
                     "closed_form": "safe" if row["cvar_safe"] > row["cvar_risky"] else "risky",
-                    "exact": "risky" if _touches_risky(found["prescribed_path"], record.extra["geometry"]) else "safe",
                     "observed": "safe" if row["safe_path"] > 0.5 else "risky",
-                    "b0": found["thresholds"][0],
-                    "threshold_range": (low, high),
-                    "clamped": sum(abs(x) > 1 for x in scaled),
-                    "decisions": len(scaled),
+                    **_sigma_cell(dataset, mean, std, offline, int(seed), record.extra["geometry"]),
                 }
             )
     return rows
+
+
+class _FromThreshold:
+    """A static-CVaR policy started from a given threshold instead of its own b0."""
+
+    def __init__(self, policy, threshold: float):
+        self.policy, self.threshold = policy, threshold
+
+    def start(self, mdp):
+        return self.threshold
+
+    def action_scores(self, s, context):
+        return self.policy.action_scores(s, context)
+
+    def advance(self, context, reward):
+        return self.policy.advance(context, reward)
+
+
+def _sigma_cell(dataset, mean, std, offline, seed: int, geometry) -> dict:
+    """The exact path of one sigma-check cell, the exact thresholds against the learner's range (as
+    ``make_learner`` derives it), and the path the exact policy takes from the q0 that the learner's own candidate
+    grid (``n_threshold_candidates`` points over its range) would pick were its critic exact."""
+    from drlhf_algos.offline import CODACConfig, GaussianRewards
+    from drlhf_algos.offline.static_cvar import threshold_range_from_data
+    from drlhf_algos.reference import nominal_path
+
+    mdp, policy = prescribed_policy(dataset, mean, std, offline)
+    found = objective_path(dataset, mean, std, "reward map, hand-set std", offline, [], geometry, (mdp, policy))
+    low, high = threshold_range_from_data(dataset, GaussianRewards(mean, std), offline.gamma, seed=seed)
+    scaled = [2 * (b - low) / (high - low) - 1 for b in found["thresholds"]]
+    candidates = np.linspace(low, high, getattr(offline, "n_threshold_candidates", CODACConfig.n_threshold_candidates))
+    ru = [np.max(b + policy.scores_at(mdp.start, b)[0] / offline.cvar_alpha) for b in candidates]
+    from_grid = nominal_path(_FromThreshold(policy, float(candidates[int(np.argmax(ru))])), mdp)
+    n_cols = int(geometry["n_cols"])
+    return {
+        "exact": "risky" if _touches_risky(found["prescribed_path"], geometry) else "safe",
+        "b0": found["thresholds"][0],
+        "threshold_range": (low, high),
+        "clamped": sum(abs(x) > 1 for x in scaled),
+        "decisions": len(scaled),
+        "exact_from_grid_q0": "risky" if _touches_risky(cell_positions(from_grid, n_cols), geometry) else "safe",
+    }
 
 
 def format_sigma_check(rows: list[dict]) -> str:
     """Markdown: one row per (layout, seed, ratio) with the three answers."""
     lines = [
         "| layout | seed | ratio | sigma_safe (check / map) | closed form | exact reference | learner | "
-        "learner = exact | exact b0 | learner's threshold range | exact b outside it |",
-        "|---|---:|---:|---|---|---|---|---|---:|---|---|",
+        "learner = exact | exact b0 | learner's threshold range | exact b outside it | exact from the learner's q0 "
+        "grid |",
+        "|---|---:|---:|---|---|---|---|---|---:|---|---|---|",
     ]
     for r in rows:
         lines.append(
             f"| {r['layout']} | {r['seed']} | {r['ratio']:g} | {r['sigma_safe']:.2f} / {r['sigma_safe_of_map']:.2f} "
             f"| {r['closed_form']} | {r['exact']} | {r['observed']} | {'yes' if r['observed'] == r['exact'] else 'no'} "
             f"| {r['b0']:.1f} | [{r['threshold_range'][0]:.1f}, {r['threshold_range'][1]:.1f}] "
-            f"| {r['clamped']} of {r['decisions']} decisions |"
+            f"| {r['clamped']} of {r['decisions']} decisions | {r['exact_from_grid_q0']} |"
         )
     agree = sum(r["observed"] == r["exact"] for r in rows)
     same = sum(r["closed_form"] == r["exact"] for r in rows)
+    grid = sum(r["exact_from_grid_q0"] == r["exact"] for r in rows)
     lines += [
         "",
         f"Learner takes the exact reference's path in {agree} of {len(rows)} cells; the exact reference and the "
-        f"closed form agree in {same} of {len(rows)}.",
+        f"closed form agree in {same} of {len(rows)}; started from the threshold the learner's q0 grid picks, the "
+        f"exact policy keeps the exact path in {grid} of {len(rows)}.",
     ]
     return "\n".join(lines) + "\n"
 
