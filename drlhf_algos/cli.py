@@ -137,6 +137,12 @@ def _diagnose(args) -> int:
     return 0
 
 
+def _objective_paths(args) -> int:
+    from drlhf_algos.methods.objective_report import run_objective_paths
+
+    return run_objective_paths(args)
+
+
 def _add_diagnose_parser(sub) -> None:
     from drlhf_algos.reward.items import ITEMISATIONS
 
@@ -205,6 +211,15 @@ def build_parser() -> argparse.ArgumentParser:
     methods.add_argument("--preset", choices=PRESETS, default="quick", help="preset of --config (default: quick)")
     methods.set_defaults(func=_methods)
     _add_diagnose_parser(sub)
+    paths = sub.add_parser("objective-paths", help="how often each Gridworld run took its objective's exact path")
+    paths.add_argument("results", nargs="+", metavar="RESULTS_DIR", help="results folders written by `drlhf bench`")
+    paths.add_argument("--out", metavar="DIR", help="also write table.md and runs.csv there")
+    paths.add_argument(
+        "--sigma-check",
+        metavar="RUNS_JSON",
+        help="instead: the exact path of each cell of a sigma check's runs.json, means from RESULTS_DIR's D-RLHF runs",
+    )
+    paths.set_defaults(func=_objective_paths)
     for command in sub.choices.values():  # `drlhf bench ... --debug` as well as `drlhf --debug bench ...`
         command.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help=DEBUG_HELP)
     return parser

@@ -17,6 +17,7 @@ import torch
 from drlhf_algos._atomic import write_json_atomic
 from drlhf_algos.benchmark.api import LearningCurve, RunContext, RunExtras, RunOutcome, RunSpec, config_hash
 from drlhf_algos.config import to_plain
+from drlhf_algos.methods.objective_path import objective_path, training_rewards
 from drlhf_algos.methods.presets import method_config
 from drlhf_algos.methods.rollouts import PathRecorder, reward_map, task_geometry
 from drlhf_algos.pipeline import MethodConfig, run_pipeline
@@ -76,6 +77,13 @@ class PaperMethod:
             reward_map=None if rewards.labels is None else reward_map(data, rewards.labels.mean, rewards.labels.std),
             geometry=geometry,
             stage_seconds=report_stages(done.seconds),
+            objective_path=objective_path(
+                done.dataset,
+                *training_rewards(config, data, rewards.labels, rewards.normaliser),
+                config.offline,
+                paths.paths,
+                geometry,
+            ),
             other={} if rewards.normaliser is None else {"reward_normalisation": rewards.normaliser.record()},
         )
         return RunOutcome.from_evaluation(done.evaluation, extras)
