@@ -1,15 +1,21 @@
-"""No import cycle inside drlhf_algos: every import statement counts, inside functions too."""
+"""No import cycle inside ``drlhf_algos``, ``risky_envs`` or ``bench/``: every import statement counts, inside
+functions too. ``bench/`` scripts import each other by bare name (the script's folder is on ``sys.path``)."""
 
 from __future__ import annotations
 
 import ast
 import pathlib
 
+import pytest
+
 ROOT = pathlib.Path(__file__).resolve().parents[1]
-PACKAGE = "drlhf_algos"
+PACKAGES = ("drlhf_algos", "risky_envs")
+SCRIPTS = "bench"
 
 
 def _module_name(path: pathlib.Path) -> str:
+    if path.parent == ROOT / SCRIPTS:
+        return path.stem
     parts = list(path.relative_to(ROOT).with_suffix("").parts)
     return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
 
@@ -32,8 +38,9 @@ def _imports(path: pathlib.Path, modules: set[str]) -> set[str]:
     return {m for m in found if m in modules and m != name}
 
 
-def import_graph() -> dict[str, set[str]]:
-    paths = list((ROOT / PACKAGE).rglob("*.py"))
+def import_graph(folder: str = "drlhf_algos") -> dict[str, set[str]]:
+    """Module -> the modules of ``folder`` (a package, or the ``bench/`` scripts) it imports."""
+    paths = list((ROOT / folder).rglob("*.py") if folder != SCRIPTS else (ROOT / folder).glob("*.py"))
     modules = {_module_name(p) for p in paths}
     return {_module_name(p): _imports(p, modules) for p in paths}
 
@@ -73,8 +80,16 @@ def test_the_graph_sees_relative_lazy_and_from_imports():
     assert "drlhf_algos.methods" not in {m.rpartition(".")[0] for m in graph["drlhf_algos.benchmark.registry"]}
 
 
-def test_drlhf_algos_has_no_import_cycle():
-    assert find_cycle(import_graph()) is None
+def test_the_graph_sees_risky_envs_and_the_bench_scripts():
+    assert "risky_envs.datasets.seeds" in import_graph("risky_envs")["risky_envs.datasets.reference"]
+    bench = import_graph(SCRIPTS)
+    assert bench and all("." not in name for name in bench)
+    assert "corl_style" in bench.get("offline_update_rate", {"corl_style"})  # imported by bare name
+
+
+@pytest.mark.parametrize("folder", [*PACKAGES, SCRIPTS])
+def test_no_import_cycle(folder):
+    assert find_cycle(import_graph(folder)) is None
 
 
 def test_importing_the_harness_imports_no_method():

@@ -27,11 +27,7 @@ import risky_envs
 from risky_envs.datasets import install, manifest, queries, reference, table
 from risky_envs.datasets.collect import Episode, run_episode
 from risky_envs.datasets.recipe import Recipe, load_recipe
-
-
-def derive_seed(*entropy: int) -> int:
-    """A 32-bit seed from a path of integers (``SeedSequence`` spreads them)."""
-    return int(np.random.SeedSequence(list(entropy)).generate_state(1)[0])
+from risky_envs.datasets.seeds import derive_seed
 
 
 def collect(recipe: Recipe, progress: bool = False, make_policy=None) -> tuple[list[Episode], list[str], list[str]]:

@@ -20,6 +20,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from risky_envs.datasets.collect import run_episode
+from risky_envs.datasets.seeds import derive_seed
+
 COST_THRESHOLDS: dict[str, float] = {
     "RiskyGridworld-v0": 2.0,
     "RiskyGridworld-v1": 3.0,
@@ -61,9 +64,6 @@ def cost_threshold(recipe) -> float:
 def random_policy_return(recipe) -> float:
     """Mean return of the uniform-random policy over ``recipe.reference_episodes`` seeded episodes."""
     import gymnasium as gym
-
-    from risky_envs.datasets.builder import derive_seed
-    from risky_envs.datasets.collect import run_episode
 
     env = gym.make(recipe.env_id, **recipe.env_kwargs)
     try:
