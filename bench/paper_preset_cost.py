@@ -25,9 +25,9 @@ import time
 import numpy as np
 import torch
 
-from drlhf_algos.benchmark.dataset_env import dataset_env
 from drlhf_algos.benchmark.registry import PAPER_METHODS
 from drlhf_algos.benchmark.suite import suite_entry
+from drlhf_algos.dataset_env import dataset_env
 from drlhf_algos.methods import OnlineRewardFn, method_config
 from drlhf_algos.offline import MeanRewards, OfflineDataset, learned_policy, make_learner
 from drlhf_algos.preferences import from_minari

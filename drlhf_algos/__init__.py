@@ -5,6 +5,7 @@ The top level exports the pipeline's main entry points; each subpackage document
 contract (what a third-party method implements) is :mod:`drlhf_algos.benchmark.api`.
 """
 
+from drlhf_algos.dataset_env import dataset_env
 from drlhf_algos.evaluation import evaluate
 from drlhf_algos.offline import learned_policy, load_policy, make_learner, train
 from drlhf_algos.preferences import PreferenceData, from_minari, from_npz, from_uni_rlhf
@@ -14,6 +15,7 @@ __version__ = "0.1.0"
 
 __all__ = [
     "PreferenceData",
+    "dataset_env",
     "evaluate",
     "fit_reward_model",
     "from_minari",

@@ -26,7 +26,7 @@ def _datasets(args) -> list[tuple[str | None, str]]:
 def _specs(args) -> list[RunSpec]:
     """The runs asked for, checked before any work: method names, overrides per method, env names; then the
     datasets are provided and each run's env is read from its dataset's metadata."""
-    from drlhf_algos.benchmark.dataset_env import dataset_env
+    from drlhf_algos.dataset_env import dataset_env
 
     overrides = parse_overrides(args.override)
     for method in args.methods:

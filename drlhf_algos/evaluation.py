@@ -9,7 +9,9 @@ torch's generator is seeded with the same number, so every episode is the same w
 ``n_workers > 1`` gives exactly the serial results. Policies follow SB3's ``predict`` (with ``episode_start``),
 get ``reset()`` at each episode start if they have it, and ``observe_reward(r)`` after each step if they have it
 (the static-CVaR policy's threshold update). Where the env reports ``info["success"]``, each episode's last value
-is kept and the result carries a success rate.
+is kept and the result carries a success rate. A policy with an ``obs_dim`` (the learned ones) is checked against
+the env's observation space first: a mismatch (a Discrete env given to a policy trained on ``from_minari``'s one-hot
+observations, say) is one ``ValueError`` naming the flattening to use (:func:`drlhf_algos.dataset_env`).
 """
 
 from __future__ import annotations
@@ -22,6 +24,8 @@ from typing import Any, NamedTuple
 
 import gymnasium as gym
 import numpy as np
+
+from drlhf_algos.dataset_env import observation_mismatch
 
 
 class EpisodeRecord(NamedTuple):
@@ -137,9 +141,18 @@ def run_episode(
     return EpisodeRecord(total_reward, violations, steps, success)
 
 
+def check_observations(policy, env: gym.Env) -> None:
+    """A one-line ``ValueError`` when ``env``'s observations are not what ``policy`` (with an ``obs_dim``) takes."""
+    obs_dim = getattr(policy, "obs_dim", None)
+    if isinstance(obs_dim, int) and (reason := observation_mismatch(env.observation_space, obs_dim)) is not None:
+        name = env.spec.id if env.spec is not None else type(env.unwrapped).__name__
+        raise ValueError(f"{name}: {reason}")
+
+
 def _run_chunk(policy, env_id_or_factory, env_kwargs, seeds, deterministic: bool, on_step=None) -> list[EpisodeRecord]:
     env = _make_env(env_id_or_factory, env_kwargs)
     try:
+        check_observations(policy, env)
         return [run_episode(policy, env, s, deterministic, on_step, i) for i, s in enumerate(seeds)]
     finally:
         env.close()

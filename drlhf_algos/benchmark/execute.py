@@ -79,7 +79,7 @@ def _check_outcome(outcome: RunOutcome, method: str) -> None:
 
 def _env_factory(spec: RunSpec):
     """The dataset's evaluation env, looked up only when a method asks for it (toy methods never do)."""
-    from drlhf_algos.benchmark.dataset_env import dataset_env
+    from drlhf_algos.dataset_env import dataset_env
 
     factory = None
 

@@ -1,7 +1,7 @@
 """The benchmark's env suite: the preference dataset of each entry and the env it must have been recorded in.
 
 Entries are data (strings), so the harness never imports ``risky_envs``. The evaluation env of a run is built from
-its dataset's metadata (:mod:`.dataset_env`); an entry's ``env_id`` and ``env_kwargs`` only check that a
+its dataset's metadata (:mod:`drlhf_algos.dataset_env`); an entry's ``env_id`` and ``env_kwargs`` only check that a
 ``--dataset`` given with ``--envs`` belongs to that env. Datasets come from the local Minari root, else a download
 from ``--mirror``, else a build from the recipe, through the ``risky-envs`` command of the same installation.
 """

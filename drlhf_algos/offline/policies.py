@@ -1,8 +1,9 @@
 """Learned policies with SB3's ``predict(obs, state, episode_start, deterministic) -> (action, state)``.
 
-Policies take flat Box observations (wrap Dict-observation envs in ``gymnasium.wrappers.FlattenObservation``),
-one observation or a batch of them (one per env of a vector env), and save to / load from one ``.pt`` file of
-plain tensors and numbers (``torch.load(weights_only=True)``).
+Policies take flat Box observations of ``obs_dim`` numbers, flattened as ``from_minari`` flattens the dataset's
+(``drlhf_algos.dataset_env`` builds the env that gives them; other observations raise a ``ValueError`` that says
+which flattening to use), one observation or a batch of them (one per env of a vector env), and save to / load
+from one ``.pt`` file of plain tensors and numbers (``torch.load(weights_only=True)``).
 
 ``StaticCVaRPolicy`` is stateful: it carries the threshold q of every env and needs each step's reward for
 ``q <- (q - r) / gamma``. Two ways to give it: call ``observe_reward(r)`` after each ``env.step`` (``evaluate``
@@ -22,6 +23,7 @@ import numpy as np
 import torch
 
 from drlhf_algos._atomic import atomic_path
+from drlhf_algos.dataset_env import observation_mismatch
 
 from .networks import network_from_record, network_record
 from .static_cvar import ThresholdScaler, best_initial_threshold, discrete_static_cvar_actions
@@ -29,9 +31,9 @@ from .static_cvar import ThresholdScaler, best_initial_threshold, discrete_stati
 FORMAT = "drlhf_algos.offline.policy/1"
 
 
-def _batch(obs, device: torch.device) -> tuple[torch.Tensor, bool]:
-    if isinstance(obs, dict):
-        raise TypeError("policies take flat observations: wrap the env in gymnasium.wrappers.FlattenObservation")
+def _batch(obs, device: torch.device, obs_dim: int) -> tuple[torch.Tensor, bool]:
+    if (reason := observation_mismatch(obs, obs_dim)) is not None:
+        raise ValueError(reason)
     array = np.asarray(obs, dtype=np.float32)
     single = array.ndim == 1
     return torch.from_numpy(np.atleast_2d(array)).to(device), single
@@ -51,6 +53,11 @@ class _Policy:
     @property
     def device(self) -> torch.device:
         return next(getattr(self, self._networks[0]).parameters()).device
+
+    @property
+    def obs_dim(self) -> int:
+        """Flat observation size the policy was trained on."""
+        raise NotImplementedError
 
     def reset(self) -> None:
         """Called at each episode start by collectors; stateless policies ignore it."""
@@ -78,9 +85,13 @@ class ActorPolicy(_Policy):
         super().__init__()
         self.actor = actor.eval()
 
+    @property
+    def obs_dim(self) -> int:
+        return int(self.actor.spec["obs_dim"])
+
     @torch.no_grad()
     def predict(self, observation, state=None, episode_start=None, deterministic=True):
-        obs, single = _batch(observation, self.device)
+        obs, single = _batch(observation, self.device, self.obs_dim)
         actions = self.actor.deterministic(obs) if deterministic else self.actor(obs)[0]
         actions = actions.cpu().numpy()
         return (actions[0] if single else actions), state
@@ -99,9 +110,13 @@ class DiscreteGreedyPolicy(_Policy):
         alpha = cvar_alpha if objective == "cvar" else 1.0
         self._fractions = midpoint_fractions(n_quantiles, alpha).to(self.device)
 
+    @property
+    def obs_dim(self) -> int:
+        return int(self.critic.spec["in_dim"])
+
     @torch.no_grad()
     def predict(self, observation, state=None, episode_start=None, deterministic=True):
-        obs, single = _batch(observation, self.device)
+        obs, single = _batch(observation, self.device, self.obs_dim)
         if self._kwargs["objective"] == "q":
             scores = self.critic(obs).amin(0)  # (B, A)
         else:
@@ -141,6 +156,11 @@ class StaticCVaRPolicy(_Policy):
         self.scaler, self.reward_fn = ThresholdScaler(*threshold_range).to(self.device), reward_fn
         self._fractions = midpoint_fractions(n_quantiles).to(self.device)
         self.reset()
+
+    @property
+    def obs_dim(self) -> int:
+        """Flat observation size; the networks also take the scaled threshold (and the critic the action)."""
+        return int(self.critic.spec["in_dim"] if self.actor is None else self.actor.spec["obs_dim"]) - 1
 
     def reset(self) -> None:
         """Forget the thresholds (and the episode context of ``reward_fn``, if it has a ``reset``)."""
@@ -195,7 +215,7 @@ class StaticCVaRPolicy(_Policy):
 
     @torch.no_grad()
     def predict(self, observation, state=None, episode_start=None, deterministic=True):
-        obs, single = _batch(observation, self.device)
+        obs, single = _batch(observation, self.device, self.obs_dim)
         n = obs.shape[0]
         if self.threshold is None or len(self.threshold) != n:
             self.threshold, self._awaiting = np.zeros(n), np.zeros(n, dtype=bool)

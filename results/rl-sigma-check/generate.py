@@ -24,8 +24,8 @@ import numpy as np
 import torch
 
 from drlhf_algos._atomic import write_json_atomic, write_text_atomic
-from drlhf_algos.benchmark.dataset_env import dataset_env
 from drlhf_algos.benchmark.suite import ensure_dataset
+from drlhf_algos.dataset_env import dataset_env
 from drlhf_algos.methods.sigma_check import RATIOS, CheckRow, CheckSetup, run_check
 from drlhf_algos.preferences import from_minari
 

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from drlhf_algos._atomic import write_text_atomic
-from drlhf_algos.benchmark.dataset_env import dataset_env
+from drlhf_algos.dataset_env import dataset_env
 
 ACTIONS = {
     "up": (0, 1),

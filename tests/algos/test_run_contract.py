@@ -87,7 +87,7 @@ def test_the_context_env_is_the_one_the_dataset_was_recorded_in(minari_root, mon
     """Discrete cells come one-hot, as from_minari gives them: a policy trained on the data can act in it."""
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(minari_root))
     from drlhf_algos import from_minari
-    from drlhf_algos.benchmark.dataset_env import dataset_env
+    from drlhf_algos.dataset_env import dataset_env
 
     data = from_minari(DATASETS["RiskyGridworld-v0"])
     env = dataset_env(DATASETS["RiskyGridworld-v0"])()

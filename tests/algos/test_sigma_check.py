@@ -104,7 +104,7 @@ def test_static_cvar_codac_switches_path_where_the_closed_form_does(tmp_path, mo
     preset had it before 2026-12-16; results/rl-sigma-check was measured so): with it seed 0 follows both ratios.
     At the current preset (no LayerNorm) no seed of four does: seeds 0 and 321 take the safe path at both ratios,
     123 and 666 the risky one (results/README.md, rl-sigma-check)."""
-    from drlhf_algos.benchmark.dataset_env import dataset_env
+    from drlhf_algos.dataset_env import dataset_env
     from drlhf_algos.methods.sigma_check import run_check
     from drlhf_algos.preferences import from_minari
     from risky_envs.datasets import build

@@ -5,6 +5,13 @@ that env with ``gymnasium.make`` (the entry point is a string, so ``drlhf_algos`
 defines it) and flatten its observations in Gymnasium's ``flatten`` order, as
 :func:`drlhf_algos.preferences.from_minari` flattens the dataset's (``Discrete`` one-hot, ``Dict`` concatenated).
 Datasets without ``env_spec`` may record ``env_id`` and ``env_kwargs`` (JSON) instead.
+
+    data = from_minari("risky/gridworld/layout1-v1")  # Discrete cells come one-hot: 77 numbers per step
+    ...
+    evaluate(policy, dataset_env("risky/gridworld/layout1-v1"))  # the same env, observations one-hot too
+
+:func:`observation_mismatch` is the one-line explanation that :func:`drlhf_algos.evaluate` and the learned policies
+give when an observation is not the flat vector a policy was trained on.
 """
 
 from __future__ import annotations
@@ -13,6 +20,13 @@ import json
 from dataclasses import dataclass
 
 import gymnasium as gym
+import numpy as np
+
+FLATTENING = (
+    "policies take observations flattened as from_minari flattens the dataset's (gymnasium.spaces.flatten: "
+    "Discrete one-hot, Dict and Tuple concatenated): evaluate on drlhf_algos.dataset_env(DATASET_ID), or wrap "
+    "the env in gymnasium.wrappers.FlattenObservation"
+)
 
 
 @dataclass(frozen=True)
@@ -47,3 +61,26 @@ def dataset_env(dataset_id: str) -> DatasetEnv:
         kwargs = json.loads(metadata.get("env_kwargs") or "{}")
         return DatasetEnv(str(metadata["env_id"]), tuple(sorted(kwargs.items())))
     raise ValueError(f"dataset {dataset_id!r} records no env (neither env_spec nor env_id in its metadata)")
+
+
+def observation_mismatch(observation_or_space, obs_dim: int) -> str | None:
+    """Why an observation (or every observation of a space) cannot go to a policy of ``obs_dim`` flat inputs.
+
+    None when it can: a Box of shape ``(obs_dim,)``, or an array whose last axis is ``obs_dim`` (one observation
+    or a batch). Otherwise one line naming what came, what the policy takes and which flattening gives it.
+    """
+    if isinstance(observation_or_space, gym.Space):
+        space = observation_or_space
+        if isinstance(space, gym.spaces.Box) and space.shape == (obs_dim,):
+            return None
+        try:
+            flat = f" (flattened: {gym.spaces.flatdim(space)} numbers)"
+        except (NotImplementedError, ValueError):
+            flat = ""
+        return f"the env gives {space} observations{flat}, the policy takes {obs_dim} flat numbers: {FLATTENING}"
+    if isinstance(observation_or_space, dict):
+        return f"a dict observation does not match the policy's {obs_dim} inputs: {FLATTENING}"
+    shape = np.shape(observation_or_space)
+    if len(shape) in (1, 2) and shape[-1] == obs_dim:
+        return None
+    return f"observation of shape {shape} does not match the policy's {obs_dim} inputs: {FLATTENING}"
