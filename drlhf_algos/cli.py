@@ -46,12 +46,12 @@ def _specs(args) -> list[RunSpec]:
 
 def _run(args) -> int:
     from drlhf_algos.benchmark.report import build_tables, format_markdown
-    from drlhf_algos.benchmark.results import load_run
+    from drlhf_algos.benchmark.results import record_from_result
     from drlhf_algos.benchmark.sweep import run_sweep
 
     specs = _specs(args)
     results = run_sweep(specs, args.results, args.backend, args.workers, args.address, progress=not args.quiet)
-    records = [load_run(Path(args.results) / r["key"] / RESULT_FILE) for r in results]
+    records = [record_from_result(r, Path(args.results) / r["key"] / RESULT_FILE) for r in results]
     print(format_markdown(build_tables(records)))
     for result in results if args.command == "train" else ():
         policy = Path(args.results) / result["key"] / "policy.pt"

@@ -8,7 +8,6 @@ successes) stay readable by the report.
 
 from __future__ import annotations
 
-import json
 import os
 import platform
 import time
@@ -20,6 +19,7 @@ from drlhf_algos._atomic import write_json_atomic
 from drlhf_algos.benchmark.api import RESULT_FILE, RunContext, RunExtras, RunOutcome, RunSpec
 from drlhf_algos.benchmark.config_tree import apply_overrides, to_plain
 from drlhf_algos.benchmark.registry import resolve_method
+from drlhf_algos.benchmark.results import find_result
 
 RESULT_FORMAT = 2
 CACHE_DIR = "cache"
@@ -55,12 +55,9 @@ def resolve(spec: RunSpec | dict):
 
 
 def read_result(results_dir: str | os.PathLike, spec: RunSpec) -> dict | None:
-    """The stored result of ``spec`` (resolved, see :func:`resolve`), or None if it has not finished."""
-    path = Path(results_dir) / spec.key() / RESULT_FILE
-    if not path.exists():
-        return None
-    with open(path) as f:
-        return json.load(f)
+    """The stored result of ``spec`` (resolved, see :func:`resolve`), or None if it has not finished: its
+    ``result.json``, else its line of the folder's packed runs (:func:`~drlhf_algos.benchmark.results.find_result`)."""
+    return find_result(results_dir, spec.key())
 
 
 def _check_outcome(outcome: RunOutcome, method: str) -> None:

@@ -1,9 +1,11 @@
 """Reading a results folder written by the harness: validated run records, grouped into tables.
 
 A results folder holds one subfolder per run key with a ``result.json`` (see
-:mod:`drlhf_algos.benchmark.execute`; format-1 files, without config and successes, are read too). Runs are
-grouped into one table per (env id, env kwargs, dataset id, preset) and, within it, one row per method (with its
-config overrides, if any); the seeds of a row are its runs. Rows follow the method registry's order.
+:mod:`drlhf_algos.benchmark.execute`; format-1 files, without config and successes, are read too), and may hold
+its runs packed into one file, ``runs.jsonl.xz`` (:mod:`.packed`; a committed study keeps its runs so), or both.
+:func:`pack_results` packs a folder's runs, :func:`unpack_results` writes them back as folders. Runs are grouped
+into one table per (env id, env kwargs, dataset id, preset) and, within it, one row per method (with its config
+overrides, if any); the seeds of a row are its runs. Rows follow the method registry's order.
 """
 
 from __future__ import annotations
@@ -11,12 +13,15 @@ from __future__ import annotations
 import json
 import math
 import os
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from drlhf_algos._atomic import write_json_atomic
 from drlhf_algos.benchmark.api import RESULT_FILE
+from drlhf_algos.benchmark.packed import PACKED_FILE, read_packed, write_packed
 from drlhf_algos.benchmark.registry import method_order
 
 
@@ -51,7 +56,7 @@ class RunRecord:
     """One finished run, as read from its ``result.json``."""
 
     path: Path
-    """The ``result.json`` it was read from (named in error messages)."""
+    """The ``result.json`` it was read from, or ``FOLDER/runs.jsonl.xz#KEY`` (named in error messages)."""
     env_id: str
     dataset_id: str
     method: str
@@ -117,6 +122,12 @@ def load_run(path: str | os.PathLike) -> RunRecord:
         data = json.loads(path.read_text())
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise ResultsError(f"{path}: not a readable JSON file ({exc})") from None
+    return record_from_result(data, path)
+
+
+def record_from_result(data, path: str | os.PathLike) -> RunRecord:
+    """Check one result (the object of a ``result.json``); ``path`` names where it came from in errors."""
+    path = Path(path)
     if not isinstance(data, dict):
         raise ResultsError(f"{path}: expected a JSON object, got {type(data).__name__}")
     spec = _field(data, "spec", (dict,), path)
@@ -148,23 +159,60 @@ def load_run(path: str | os.PathLike) -> RunRecord:
     )
 
 
+def _packed(root: Path) -> list[dict]:
+    path = root / PACKED_FILE
+    try:
+        return read_packed(path) if path.is_file() else []
+    except ValueError as exc:
+        raise ResultsError(str(exc)) from None
+
+
+def _packed_source(root: Path, key: str) -> Path:
+    return Path(f"{root / PACKED_FILE}#{key}")
+
+
 def load_results(results_dir: str | os.PathLike, preset: str | None = None) -> list[RunRecord]:
-    """Every run under ``results_dir/<key>/result.json`` (of ``preset`` only, if given), checked."""
+    """Every run under ``results_dir/<key>/result.json`` and in ``results_dir/runs.jsonl.xz`` (of ``preset``
+    only, if given), checked; a key found in both is an error."""
     root = Path(results_dir)
     if not root.is_dir():
         raise ResultsError(f"results folder {root} does not exist")
     paths = sorted(root.glob(f"*/{RESULT_FILE}"))
-    if not paths:
+    packed = _packed(root)
+    if not paths and not packed:
         raise ResultsError(
-            f"no runs in {root}: expected {root}/<run key>/{RESULT_FILE} files, as `drlhf bench` writes them"
+            f"no runs in {root}: expected {root}/<run key>/{RESULT_FILE} files, as `drlhf bench` writes them, "
+            f"or {root}/{PACKED_FILE}"
         )
     records = [load_run(p) for p in paths]
+    folders = {p.parent.name: p for p in paths}
+    for data in packed:
+        if data["key"] in folders:
+            raise ResultsError(
+                f"run {data['key']} is both in {root / PACKED_FILE} and in {folders[data['key']]}: remove one "
+                f"(or pack the folder again: python -m drlhf_algos.benchmark.results pack {root})"
+            )
+        records.append(record_from_result(data, _packed_source(root, data["key"])))
     if preset is not None:
         records = [r for r in records if r.preset == preset]
         if not records:
             found = sorted({r.preset for r in load_results(root)})
             raise ResultsError(f"no runs of preset {preset!r} in {root}; its runs have presets {found}")
     return records
+
+
+def find_result(results_dir: str | os.PathLike, key: str) -> dict | None:
+    """The stored result of run ``key``: its ``result.json``, else its line of ``runs.jsonl.xz``; None if neither."""
+    root = Path(results_dir)
+    path = root / key / RESULT_FILE
+    if path.exists():
+        with open(path) as f:
+            return json.load(f)
+    packed = root / PACKED_FILE
+    try:
+        return read_packed(packed, key) if packed.is_file() else None
+    except ValueError as exc:
+        raise ResultsError(str(exc)) from None
 
 
 def _row_order(label: str) -> tuple:
@@ -186,3 +234,64 @@ def group_runs(records: list[RunRecord]) -> dict[TableKey, dict[str, list[RunRec
         key: {label: [rows[label][s] for s in sorted(rows[label])] for label in sorted(rows, key=_row_order)}
         for key, rows in sorted(tables.items())
     }
+
+
+def pack_results(results_dir: str | os.PathLike, remove: bool = True) -> Path:
+    """Pack every run of ``results_dir`` (its ``<key>/result.json`` files and any earlier pack) into
+    ``runs.jsonl.xz``; with ``remove``, delete the packed ``result.json`` files and the folders they leave empty."""
+    root = Path(results_dir)
+    load_results(root)  # every run checked, and no key both packed and in a folder
+    paths = sorted(root.glob(f"*/{RESULT_FILE}"))
+    results = _packed(root)
+    for path in paths:
+        data = json.loads(path.read_text())
+        if data.get("key") != path.parent.name:
+            raise ResultsError(f"{path}: field 'key' is {data.get('key')!r}, not its folder's name")
+        results.append(data)
+    target = write_packed(root / PACKED_FILE, results)
+    for path in paths if remove else ():
+        path.unlink()
+        if not any(path.parent.iterdir()):
+            path.parent.rmdir()
+    return target
+
+
+def unpack_results(results_dir: str | os.PathLike) -> list[Path]:
+    """Write each packed run back to ``<key>/result.json`` (the bytes ``drlhf bench`` wrote) and remove the pack."""
+    root = Path(results_dir)
+    packed = _packed(root)
+    written = []
+    for data in packed:
+        path = root / data["key"] / RESULT_FILE
+        if path.exists() and json.loads(path.read_text()) != data:
+            raise ResultsError(f"{path} differs from its run in {root / PACKED_FILE}: remove one")
+        write_json_atomic(path, data)
+        written.append(path)
+    (root / PACKED_FILE).unlink(missing_ok=True)
+    return written
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m drlhf_algos.benchmark.results pack|unpack FOLDER...``"""
+    import argparse
+
+    parser = argparse.ArgumentParser(prog="python -m drlhf_algos.benchmark.results", description=__doc__.split("\n")[0])
+    parser.add_argument("action", choices=("pack", "unpack"), help=f"folders -> {PACKED_FILE}, or back")
+    parser.add_argument("folders", nargs="+", type=Path)
+    parser.add_argument("--keep", action="store_true", help="pack: keep the result.json files")
+    args = parser.parse_args(argv)
+    try:
+        for folder in args.folders:
+            if args.action == "pack":
+                path = pack_results(folder, remove=not args.keep)
+                print(f"{path}: {len(read_packed(path))} runs, {path.stat().st_size / 1e6:.2f} MB")
+            else:
+                print(f"{folder}: {len(unpack_results(folder))} runs unpacked")
+    except ResultsError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

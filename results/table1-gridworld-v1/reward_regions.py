@@ -15,20 +15,19 @@ layout, seeds side by side; ``--out FILE`` also writes it.
 from __future__ import annotations
 
 import argparse
-import json
 from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
 
 from drlhf_algos._atomic import write_text_atomic
+from drlhf_algos.benchmark.results import load_results
 
 METHOD_ORDER = ("RLHF", "E-RLHF", "CQL-HF", "CODAC-HF", "D-RLHF-Uniform", "D-RLHF-Neutral", "D-RLHF")
 
 
-def regions(result: dict) -> dict | None:
+def regions(extra: dict) -> dict | None:
     """Mean of the cell means and of the cell stds over risky and over safe visited cells (normalised scale)."""
-    extra = result["extra"]
     cells, geometry = extra.get("reward_map"), extra.get("geometry")
     if not cells or not geometry or geometry.get("kind") != "grid":
         return None
@@ -47,12 +46,10 @@ def regions(result: dict) -> dict | None:
 
 def table(folder: Path) -> str:
     found: dict[tuple[str, str], list[tuple[int, dict]]] = defaultdict(list)
-    for path in sorted(folder.glob("*/result.json")):
-        result = json.loads(path.read_text())
-        stats = regions(result)
+    for record in load_results(folder):  # its run folders or its packed runs.jsonl.xz
+        stats = regions(record.extra)
         if stats is not None:
-            spec = result["spec"]
-            found[(spec["dataset_id"], spec["method"])].append((spec["seed"], stats))
+            found[(record.dataset_id, record.method)].append((record.seed, stats))
     lines = [
         "| dataset | method | seeds | mean risky − safe per seed | std risky / safe per seed | "
         "seeds with both higher on risky |",
