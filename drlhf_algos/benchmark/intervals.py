@@ -51,6 +51,12 @@ class Reference:
     ref_max_score: float
     cost_threshold: float
 
+    def __post_init__(self):
+        if not self.cost_threshold >= 0:  # as risky_envs.datasets.reference.normalized_cost refuses it
+            raise ValueError(f"cost_threshold: expected a number >= 0, got {self.cost_threshold}")
+        if not self.ref_max_score > self.ref_min_score:
+            raise ValueError(f"ref_max_score: {self.ref_max_score} must exceed ref_min_score {self.ref_min_score}")
+
     def score(self, returns):
         return (np.asarray(returns, dtype=float) - self.ref_min_score) / (self.ref_max_score - self.ref_min_score)
 
@@ -75,9 +81,12 @@ def dataset_reference(dataset_id: str) -> Reference | None:
     if metadata is None:
         return None
     keys = ("ref_min_score", "ref_max_score", "cost_threshold")
-    if not all(k in metadata for k in keys) or metadata["ref_max_score"] <= metadata["ref_min_score"]:
+    if not all(k in metadata for k in keys):
         return None
-    return Reference(*(float(metadata[k]) for k in keys))
+    try:
+        return Reference(*(float(metadata[k]) for k in keys))
+    except ValueError:  # no usable scale: scores would divide by <= 0, or a negative cost budget
+        return None
 
 
 def cell_intervals(runs, success: bool = False) -> dict[str, Interval]:

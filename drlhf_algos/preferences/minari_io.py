@@ -46,24 +46,40 @@ def _flatten_observations(space, obs) -> np.ndarray:
     raise PreferenceDataError(f"observation_space: unsupported space {space}")
 
 
+MINIMA = {"episode_1": 0, "start_1": 0, "episode_2": 0, "start_2": 0, "length": 1, "annotator": 0}
+"""The least value of each integer column; labels lie in [0, 1]."""
+
+
+def _parse_field(name: str, value: str, line: int, source: str) -> int | float:
+    try:
+        number = float(value) if name == "label" else int(value)
+    except ValueError:
+        raise PreferenceDataError(f"{name}: line {line} of {source} holds {value!r}") from None
+    if name == "label" and not 0.0 <= number <= 1.0:
+        raise PreferenceDataError(f"label: line {line} of {source} holds {value!r}, outside [0, 1]")
+    if name != "label" and number < MINIMA[name]:
+        raise PreferenceDataError(f"{name}: line {line} of {source} holds {value!r}, below {MINIMA[name]}")
+    return number
+
+
 def read_preference_table(text: str, source: str) -> dict[str, np.ndarray]:
-    """Parse the csv text of a schema-1 table into column arrays; errors name the row and column."""
+    """Parse the csv text of a schema-1 table into column arrays; errors name the row and column.
+
+    The same rows are refused as by ``risky_envs.datasets.table.read_csv`` (a test holds both to one set of
+    fixtures): a header other than :data:`PREFERENCE_COLUMNS`, a line without 7 fields (a blank one too), a value
+    that is not an integer (a number for ``label``), one below :data:`MINIMA`, a label outside [0, 1], and a table
+    that mixes segment lengths."""
     reader = csv.reader(io.StringIO(text))
     header = next(reader, None)
-    if header is None or tuple(h.strip() for h in header) != PREFERENCE_COLUMNS:
+    if header is None or tuple(header) != PREFERENCE_COLUMNS:
         raise PreferenceDataError(f"{source}: header must be {','.join(PREFERENCE_COLUMNS)}, got {header}")
     columns = {name: [] for name in PREFERENCE_COLUMNS}
     for line, row in enumerate(reader, start=2):
-        if not row:
-            continue
         if len(row) != len(PREFERENCE_COLUMNS):
             expected = len(PREFERENCE_COLUMNS)
             raise PreferenceDataError(f"{source}: line {line} has {len(row)} fields, expected {expected}")
         for name, value in zip(PREFERENCE_COLUMNS, row, strict=True):
-            try:
-                columns[name].append(float(value) if name == "label" else int(value))
-            except ValueError:
-                raise PreferenceDataError(f"{name}: line {line} of {source} holds {value!r}") from None
+            columns[name].append(_parse_field(name, value, line, source))
     out = {
         name: np.asarray(values, dtype=np.float64 if name == "label" else np.int64) for name, values in columns.items()
     }

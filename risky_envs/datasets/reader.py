@@ -108,4 +108,20 @@ def load_preference_dataset(dataset_id: str) -> LabelledDataset:
         prefs.episode_1.max() >= dataset.total_episodes or prefs.episode_2.max() >= dataset.total_episodes
     ):
         raise ValueError(f"{path}: an episode id is >= the dataset's {dataset.total_episodes} episodes")
+    episodes = dataset.storage.get_episode_metadata(range(dataset.total_episodes))
+    _check_segments(path, prefs, np.asarray([int(m["total_steps"]) for m in episodes], dtype=np.int64))
     return LabelledDataset(dataset, prefs, json.loads(metadata["preference_annotators"]))
+
+
+def _check_segments(path, prefs: table.PreferenceTable, episode_lengths: np.ndarray) -> None:
+    """Every segment lies in its episode, or starts at 0 of an episode shorter than the segment (datasets/README)."""
+    for side in (1, 2):
+        episode, start = getattr(prefs, f"episode_{side}"), getattr(prefs, f"start_{side}")
+        steps = episode_lengths[episode]
+        bad = ~((start + prefs.length <= steps) | ((steps < prefs.length) & (start == 0)))
+        if bad.any():
+            row = int(np.argmax(bad))
+            raise ValueError(
+                f"{path}:{row + 2}: segment {side} (episode {episode[row]}, start {start[row]}, length "
+                f"{prefs.length[row]}) runs past the episode's {steps[row]} steps"
+            )

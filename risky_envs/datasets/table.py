@@ -56,22 +56,39 @@ def write_csv(path: Path, table: PreferenceTable) -> str:
     return hashlib.sha256(data).hexdigest()
 
 
+MINIMA = {"episode_1": 0, "start_1": 0, "episode_2": 0, "start_2": 0, "length": 1, "annotator": 0}
+"""The least value of each integer column; labels lie in [0, 1]."""
+
+
+def _parse_row(row: list[str], where: str) -> tuple:
+    if len(row) != len(HEADER):
+        raise ValueError(f"{where}: expected {len(HEADER)} columns, got {len(row)}")
+    try:
+        values = tuple(float(v) if n == "label" else int(v) for n, v in zip(HEADER, row, strict=True))
+    except ValueError as err:
+        raise ValueError(f"{where}: {err}") from None
+    if not 0.0 <= values[5] <= 1.0:
+        raise ValueError(f"{where}: label must be in [0, 1], got {row[5]}")
+    for name, value, text in zip(HEADER, values, row, strict=True):
+        if name != "label" and value < MINIMA[name]:
+            raise ValueError(f"{where}: {name} must be >= {MINIMA[name]}, got {text}")
+    return values
+
+
 def read_csv(path: Path) -> PreferenceTable:
-    """Parse and validate a schema-1 table; errors name the row and column."""
-    with open(path, newline="") as handle:
+    """Parse and validate a schema-1 table; errors name the row and column.
+
+    The same rows are refused as by ``drlhf_algos.preferences.minari_io.read_preference_table`` (a test holds both
+    to one set of fixtures): a header other than :data:`HEADER`, a line without 7 fields (a blank one too), a value
+    that is not an integer (a number for ``label``), one below :data:`MINIMA`, a label outside [0, 1], and a table
+    that mixes segment lengths."""
+    with open(path, newline="", encoding="utf-8") as handle:
         reader = csv.reader(handle)
         header = tuple(next(reader, ()))
         if header != HEADER:
             raise ValueError(f"{path}: header must be {','.join(HEADER)}, got {','.join(header)}")
-        rows = []
-        for line_no, row in enumerate(reader, start=2):
-            if len(row) != len(HEADER):
-                raise ValueError(f"{path}:{line_no}: expected {len(HEADER)} columns, got {len(row)}")
-            try:
-                values = tuple(float(v) if n == "label" else int(v) for n, v in zip(HEADER, row, strict=True))
-            except ValueError as err:
-                raise ValueError(f"{path}:{line_no}: {err}") from None
-            if not 0.0 <= values[5] <= 1.0:
-                raise ValueError(f"{path}:{line_no}: label must be in [0, 1], got {row[5]}")
-            rows.append(values)
+        rows = [_parse_row(row, f"{path}:{line_no}") for line_no, row in enumerate(reader, start=2)]
+    lengths = sorted({row[4] for row in rows})
+    if len(lengths) > 1:
+        raise ValueError(f"{path}: mixes segment lengths {lengths}")
     return PreferenceTable.from_rows(rows)

@@ -231,7 +231,7 @@ def test_from_minari_reads_episodes_in_flat_order_and_the_table(tmp_path, monkey
         ([(0, 2, 1, 0, 4, 0.25, 0)], "file", "preference_sha256"),
         ([(0, 2, 7, 0, 4, 0.25, 0)], None, "episode_2"),
         ([(0, 3, 1, 0, 4, 0.25, 0)], None, "pair_starts"),
-        ([(0, 2, 1, 0, 4, "nan", 0)], None, "labels"),
+        ([(0, 2, 1, 0, 4, "nan", 0)], None, "label: line 2 of .* holds .nan., outside"),
         ([(0, 2, 1, 0, 4, "x", 0)], None, "label"),
         ([(0, 2, 1, 0, 4, 0.5, 3)], None, "annotators"),
     ],
