@@ -2,7 +2,7 @@
 
 ``drlhf bench`` writes one folder per run (``<key>/result.json``, indented), which is what resuming needs. A study
 kept in a repository packs them into one file (:func:`drlhf_algos.benchmark.results.pack_results`, or
-``python -m drlhf_algos.benchmark.results pack FOLDER``): one line per run holding its ``result.json`` object
+``python -m drlhf_algos.benchmark.pack FOLDER``): one line per run holding its ``result.json`` object
 unchanged (its ``key`` and every field, trajectories and reward maps included; JSON floats round-trip exactly) as
 compact JSON, lines sorted by key, the whole xz-compressed (``xz -dc runs.jsonl.xz`` prints them). Unpacking writes
 each line back with :func:`drlhf_algos._atomic.write_json_atomic`, which gives the folder's files byte for byte.

@@ -13,7 +13,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -190,7 +189,7 @@ def load_results(results_dir: str | os.PathLike, preset: str | None = None) -> l
         if data["key"] in folders:
             raise ResultsError(
                 f"run {data['key']} is both in {root / PACKED_FILE} and in {folders[data['key']]}: remove one "
-                f"(or pack the folder again: python -m drlhf_algos.benchmark.results pack {root})"
+                f"(or pack the folder again: python -m drlhf_algos.benchmark.pack {root})"
             )
         records.append(record_from_result(data, _packed_source(root, data["key"])))
     if preset is not None:
@@ -269,29 +268,3 @@ def unpack_results(results_dir: str | os.PathLike) -> list[Path]:
         written.append(path)
     (root / PACKED_FILE).unlink(missing_ok=True)
     return written
-
-
-def main(argv: list[str] | None = None) -> int:
-    """``python -m drlhf_algos.benchmark.results pack|unpack FOLDER...``"""
-    import argparse
-
-    parser = argparse.ArgumentParser(prog="python -m drlhf_algos.benchmark.results", description=__doc__.split("\n")[0])
-    parser.add_argument("action", choices=("pack", "unpack"), help=f"folders -> {PACKED_FILE}, or back")
-    parser.add_argument("folders", nargs="+", type=Path)
-    parser.add_argument("--keep", action="store_true", help="pack: keep the result.json files")
-    args = parser.parse_args(argv)
-    try:
-        for folder in args.folders:
-            if args.action == "pack":
-                path = pack_results(folder, remove=not args.keep)
-                print(f"{path}: {len(read_packed(path))} runs, {path.stat().st_size / 1e6:.2f} MB")
-            else:
-                print(f"{folder}: {len(unpack_results(folder))} runs unpacked")
-    except ResultsError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -9,15 +9,10 @@ import pytest
 
 from drlhf_algos.benchmark import RunOutcome, RunSpec, run_sweep
 from drlhf_algos.benchmark.execute import read_result, resolve
+from drlhf_algos.benchmark.pack import main
 from drlhf_algos.benchmark.packed import PACKED_FILE, packed_keys, read_packed
 from drlhf_algos.benchmark.report import build_tables, format_csv, format_markdown
-from drlhf_algos.benchmark.results import (
-    ResultsError,
-    load_results,
-    main,
-    pack_results,
-    unpack_results,
-)
+from drlhf_algos.benchmark.results import ResultsError, load_results, pack_results, unpack_results
 
 
 class CountingMethod:
@@ -107,5 +102,5 @@ def test_a_damaged_pack_is_one_line_naming_the_file(swept, capsys):
     with pytest.raises(ResultsError, match=rf"{PACKED_FILE}: not an xz-compressed UTF-8 file"):
         load_results(root)
     (root / PACKED_FILE).write_bytes(lzma.compress(b'{"key": "a"}\n[1, 2]\n'))
-    assert main(["pack", str(root)]) == 2
+    assert main([str(root)]) == 2
     assert capsys.readouterr().err.strip().endswith(f"{PACKED_FILE}: line 2 is not a JSON object")
