@@ -172,7 +172,7 @@ def _packed_source(root: Path, key: str) -> Path:
 
 def load_results(results_dir: str | os.PathLike, preset: str | None = None) -> list[RunRecord]:
     """Every run under ``results_dir/<key>/result.json`` and in ``results_dir/runs.jsonl.xz`` (of ``preset``
-    only, if given), checked; a key found in both is an error."""
+    only, if given), checked; a run in both is read once, and an error if the two differ."""
     root = Path(results_dir)
     if not root.is_dir():
         raise ResultsError(f"results folder {root} does not exist")
@@ -186,11 +186,11 @@ def load_results(results_dir: str | os.PathLike, preset: str | None = None) -> l
     records = [load_run(p) for p in paths]
     folders = {p.parent.name: p for p in paths}
     for data in packed:
-        if data["key"] in folders:
-            raise ResultsError(
-                f"run {data['key']} is both in {root / PACKED_FILE} and in {folders[data['key']]}: remove one "
-                f"(or pack the folder again: python -m drlhf_algos.benchmark.pack {root})"
-            )
+        folder = folders.get(data["key"])
+        if folder is not None:
+            if json.loads(folder.read_text()) == data:  # one run in both forms (packed with --keep): read once
+                continue
+            raise ResultsError(f"run {data['key']} differs between {root / PACKED_FILE} and {folder}: remove one")
         records.append(record_from_result(data, _packed_source(root, data["key"])))
     if preset is not None:
         records = [r for r in records if r.preset == preset]
@@ -239,15 +239,15 @@ def pack_results(results_dir: str | os.PathLike, remove: bool = True) -> Path:
     """Pack every run of ``results_dir`` (its ``<key>/result.json`` files and any earlier pack) into
     ``runs.jsonl.xz``; with ``remove``, delete the packed ``result.json`` files and the folders they leave empty."""
     root = Path(results_dir)
-    load_results(root)  # every run checked, and no key both packed and in a folder
+    load_results(root)  # every run checked, and a run both packed and in a folder the same in both
     paths = sorted(root.glob(f"*/{RESULT_FILE}"))
-    results = _packed(root)
+    results = {data["key"]: data for data in _packed(root)}
     for path in paths:
         data = json.loads(path.read_text())
         if data.get("key") != path.parent.name:
             raise ResultsError(f"{path}: field 'key' is {data.get('key')!r}, not its folder's name")
-        results.append(data)
-    target = write_packed(root / PACKED_FILE, results)
+        results[data["key"]] = data
+    target = write_packed(root / PACKED_FILE, list(results.values()))
     for path in paths if remove else ():
         path.unlink()
         if not any(path.parent.iterdir()):

@@ -87,11 +87,14 @@ def test_the_sweep_skips_packed_runs_and_adds_new_ones_as_folders(swept):
     assert len(read_packed(root / PACKED_FILE)) == 4 and not list(root.glob("*/result.json"))
 
 
-def test_a_run_both_packed_and_in_a_folder_is_an_error(swept):
+def test_a_run_both_packed_and_in_a_folder_is_read_once_unless_they_differ(swept):
     root, _, files = swept
     pack_results(root, remove=False)
+    assert len(load_results(root)) == len(files)
+    assert pack_results(root, remove=False).read_bytes() == (root / PACKED_FILE).read_bytes()  # packs again
     key = sorted(files)[0]
-    with pytest.raises(ResultsError, match=rf"run {key} is both in .*{PACKED_FILE} and in .*{key}/result.json"):
+    (root / key / "result.json").write_text(files[key].decode().replace('"wall_time_s": ', '"wall_time_s": 1'))
+    with pytest.raises(ResultsError, match=rf"run {key} differs between .*{PACKED_FILE} and .*{key}/result.json"):
         load_results(root)
 
 
