@@ -6,6 +6,7 @@ has each stage); each subpackage documents the rest. The benchmark's run
 contract (what a third-party method implements) is :mod:`drlhf_algos.benchmark.api`.
 """
 
+from drlhf_algos.dataset_env import dataset_env
 from drlhf_algos.evaluation import evaluate
 from drlhf_algos.offline import learned_policy, load_policy, make_learner, train
 from drlhf_algos.pipeline import run_pipeline
@@ -16,6 +17,7 @@ __version__ = "0.1.0"
 
 __all__ = [
     "PreferenceData",
+    "dataset_env",
     "evaluate",
     "fit_reward_model",
     "from_minari",

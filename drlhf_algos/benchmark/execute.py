@@ -8,7 +8,6 @@ successes) stay readable by the report.
 
 from __future__ import annotations
 
-import json
 import os
 import platform
 import time
@@ -19,6 +18,7 @@ from pathlib import Path
 from drlhf_algos._atomic import write_json_atomic
 from drlhf_algos.benchmark.api import RESULT_FILE, RunContext, RunExtras, RunOutcome, RunSpec
 from drlhf_algos.benchmark.registry import resolve_method
+from drlhf_algos.benchmark.results import find_result
 from drlhf_algos.config import apply_overrides, to_plain
 from drlhf_algos.preferences.integrity import dataset_digest
 
@@ -82,15 +82,9 @@ def resolve(spec: RunSpec | dict):
 
 
 def read_result(results_dir: str | os.PathLike, spec: RunSpec) -> dict | None:
-    """The stored result of ``spec`` (resolved, see :func:`resolve`), or None if it has not finished."""
-    path = Path(results_dir) / spec.key() / RESULT_FILE
-    if not path.exists():
-        return None
-    try:
-        with open(path) as f:
-            return json.load(f)
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
-        raise ValueError(f"{path}: not a readable result ({err}); delete it to make run {spec.key()} again") from None
+    """The stored result of ``spec`` (resolved, see :func:`resolve`), or None if it has not finished: its
+    ``result.json``, else its line of the folder's packed runs (:func:`~drlhf_algos.benchmark.results.find_result`)."""
+    return find_result(results_dir, spec.key())
 
 
 def _check_outcome(outcome: RunOutcome, method: str) -> None:
@@ -109,7 +103,7 @@ def _check_outcome(outcome: RunOutcome, method: str) -> None:
 
 def _env_factory(spec: RunSpec):
     """The dataset's evaluation env, looked up only when a method asks for it (toy methods never do)."""
-    from drlhf_algos.benchmark.dataset_env import dataset_env
+    from drlhf_algos.dataset_env import dataset_env
 
     factory = None
 

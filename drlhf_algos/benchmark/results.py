@@ -1,9 +1,11 @@
 """Reading a results folder written by the harness: validated run records, grouped into tables.
 
 A results folder holds one subfolder per run key with a ``result.json`` (see
-:mod:`drlhf_algos.benchmark.execute`; format-1 files, without config and successes, are read too). Runs are
-grouped into one table per (env id, env kwargs, dataset id, preset) and, within it, one row per method (with its
-config overrides, if any); the seeds of a row are its runs. Rows follow the method registry's order. Runs of one
+:mod:`drlhf_algos.benchmark.execute`; format-1 files, without config and successes, are read too), and may hold
+its runs packed into one file, ``runs.jsonl.xz`` (:mod:`.packed`; a committed study keeps its runs so), or both.
+:func:`pack_results` packs a folder's runs, :func:`unpack_results` writes them back as folders. Runs are grouped
+into one table per (env id, env kwargs, dataset id, preset) and, within it, one row per method (with its config
+overrides, if any); the seeds of a row are its runs. Rows follow the method registry's order. Runs of one
 dataset id made on different contents (``spec.dataset_digest``: the dataset was rebuilt or relabelled) go to
 separate tables, titled with the content; records written before digests were kept count as content
 "unrecorded", and split off only when runs of that id with a recorded content are beside them.
@@ -22,6 +24,7 @@ import numpy as np
 
 from drlhf_algos._atomic import write_json_atomic, write_text_atomic  # noqa: F401  (what studies write with)
 from drlhf_algos.benchmark.api import RESULT_FILE
+from drlhf_algos.benchmark.packed import PACKED_FILE, read_packed, write_packed
 from drlhf_algos.benchmark.registry import method_order
 
 
@@ -59,7 +62,7 @@ class RunRecord:
     """One finished run, as read from its ``result.json``."""
 
     path: Path
-    """The ``result.json`` it was read from (named in error messages)."""
+    """The ``result.json`` it was read from, or ``FOLDER/runs.jsonl.xz#KEY`` (named in error messages)."""
     env_id: str
     dataset_id: str
     method: str
@@ -75,6 +78,8 @@ class RunRecord:
     wall_time_s: float
     dataset_digest: str = ""
     """``spec.dataset_digest``: the content the run was made on; empty in records from before digests were kept."""
+    config: dict = dataclasses.field(default_factory=dict)
+    """``spec.config``: the method's resolved config as stored; empty for a method without a config tree."""
 
     @property
     def table_key(self) -> TableKey:
@@ -127,6 +132,12 @@ def load_run(path: str | os.PathLike) -> RunRecord:
         data = json.loads(path.read_text())
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise ResultsError(f"{path}: not a readable JSON file ({exc})") from None
+    return record_from_result(data, path)
+
+
+def record_from_result(data, path: str | os.PathLike) -> RunRecord:
+    """Check one result (the object of a ``result.json``); ``path`` names where it came from in errors."""
+    path = Path(path)
     if not isinstance(data, dict):
         raise ResultsError(f"{path}: expected a JSON object, got {type(data).__name__}")
     spec = _field(data, "spec", (dict,), path)
@@ -155,27 +166,68 @@ def load_run(path: str | os.PathLike) -> RunRecord:
         extra=_field(data, "extra", (dict,), path),
         wall_time_s=float(_field(data, "wall_time_s", (int, float), path)),
         dataset_digest=spec.get("dataset_digest") if isinstance(spec.get("dataset_digest"), str) else "",
+        config=spec.get("config") if isinstance(spec.get("config"), dict) else {},
         **fields,
     )
 
 
+def _packed(root: Path) -> list[dict]:
+    path = root / PACKED_FILE
+    try:
+        return read_packed(path) if path.is_file() else []
+    except ValueError as exc:
+        raise ResultsError(str(exc)) from None
+
+
+def _packed_source(root: Path, key: str) -> Path:
+    return Path(f"{root / PACKED_FILE}#{key}")
+
+
 def load_results(results_dir: str | os.PathLike, preset: str | None = None) -> list[RunRecord]:
-    """Every run under ``results_dir/<key>/result.json`` (of ``preset`` only, if given), checked."""
+    """Every run under ``results_dir/<key>/result.json`` and in ``results_dir/runs.jsonl.xz`` (of ``preset``
+    only, if given), checked; a run in both is read once, and an error if the two differ."""
     root = Path(results_dir)
     if not root.is_dir():
         raise ResultsError(f"results folder {root} does not exist")
     paths = sorted(root.glob(f"*/{RESULT_FILE}"))
-    if not paths:
+    packed = _packed(root)
+    if not paths and not packed:
         raise ResultsError(
-            f"no runs in {root}: expected {root}/<run key>/{RESULT_FILE} files, as `drlhf bench` writes them"
+            f"no runs in {root}: expected {root}/<run key>/{RESULT_FILE} files, as `drlhf bench` writes them, "
+            f"or {root}/{PACKED_FILE}"
         )
     records = [load_run(p) for p in paths]
+    folders = {p.parent.name: p for p in paths}
+    for data in packed:
+        folder = folders.get(data["key"])
+        if folder is not None:
+            if json.loads(folder.read_text()) == data:  # one run in both forms (packed with --keep): read once
+                continue
+            raise ResultsError(f"run {data['key']} differs between {root / PACKED_FILE} and {folder}: remove one")
+        records.append(record_from_result(data, _packed_source(root, data["key"])))
     if preset is not None:
         records = [r for r in records if r.preset == preset]
         if not records:
             found = sorted({r.preset for r in load_results(root)})
             raise ResultsError(f"no runs of preset {preset!r} in {root}; its runs have presets {found}")
     return records
+
+
+def find_result(results_dir: str | os.PathLike, key: str) -> dict | None:
+    """The stored result of run ``key``: its ``result.json``, else its line of ``runs.jsonl.xz``; None if neither."""
+    root = Path(results_dir)
+    path = root / key / RESULT_FILE
+    if path.exists():
+        try:
+            with open(path) as f:
+                return json.load(f)
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+            raise ResultsError(f"{path}: not a readable result ({err}); delete it to make run {key} again") from None
+    packed = root / PACKED_FILE
+    try:
+        return read_packed(packed, key) if packed.is_file() else None
+    except ValueError as exc:
+        raise ResultsError(str(exc)) from None
 
 
 def _row_order(label: str) -> tuple:
@@ -210,3 +262,38 @@ def group_runs(records: list[RunRecord]) -> dict[TableKey, dict[str, list[RunRec
         key: {label: [rows[label][s] for s in sorted(rows[label])] for label in sorted(rows, key=_row_order)}
         for key, rows in sorted(tables.items())
     }
+
+
+def pack_results(results_dir: str | os.PathLike, remove: bool = True) -> Path:
+    """Pack every run of ``results_dir`` (its ``<key>/result.json`` files and any earlier pack) into
+    ``runs.jsonl.xz``; with ``remove``, delete the packed ``result.json`` files and the folders they leave empty."""
+    root = Path(results_dir)
+    load_results(root)  # every run checked, and a run both packed and in a folder the same in both
+    paths = sorted(root.glob(f"*/{RESULT_FILE}"))
+    results = {data["key"]: data for data in _packed(root)}
+    for path in paths:
+        data = json.loads(path.read_text())
+        if data.get("key") != path.parent.name:
+            raise ResultsError(f"{path}: field 'key' is {data.get('key')!r}, not its folder's name")
+        results[data["key"]] = data
+    target = write_packed(root / PACKED_FILE, list(results.values()))
+    for path in paths if remove else ():
+        path.unlink()
+        if not any(path.parent.iterdir()):
+            path.parent.rmdir()
+    return target
+
+
+def unpack_results(results_dir: str | os.PathLike) -> list[Path]:
+    """Write each packed run back to ``<key>/result.json`` (the bytes ``drlhf bench`` wrote) and remove the pack."""
+    root = Path(results_dir)
+    packed = _packed(root)
+    written = []
+    for data in packed:
+        path = root / data["key"] / RESULT_FILE
+        if path.exists() and json.loads(path.read_text()) != data:
+            raise ResultsError(f"{path} differs from its run in {root / PACKED_FILE}: remove one")
+        write_json_atomic(path, data)
+        written.append(path)
+    (root / PACKED_FILE).unlink(missing_ok=True)
+    return written

@@ -65,7 +65,7 @@ class _Solver:
         self.data, self.policies = {}, {}
 
     def __call__(self, record: RunRecord) -> dict:
-        config = json.loads(record.path.read_text())["spec"].get("config") or {}
+        config = record.config
         if "offline" not in config:
             raise ResultsError(f"{record.path}: field 'spec.config.offline' is needed (a run of a paper method)")
         if record.dataset_id not in self.data:
@@ -164,7 +164,7 @@ def sigma_check_rows(runs_json: str, results_dir: str) -> list[dict]:
         record = records.get((dataset_id, int(seed)))
         if record is None:
             raise ResultsError(f"{runs_json}: {name} has no D-RLHF run of that dataset and seed in {results_dir}")
-        config = json.loads(record.path.read_text())["spec"]["config"]
+        config = record.config
         data, dataset = data_cache.setdefault(dataset_id, _dataset(dataset_id))
         mean, _, _ = run_rewards(record, config, data)
         offline, risky = types.SimpleNamespace(**config["offline"]), data.privileged.costs > 0

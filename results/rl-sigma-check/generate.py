@@ -23,9 +23,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from drlhf_algos.benchmark.dataset_env import dataset_env
 from drlhf_algos.benchmark.results import write_json_atomic, write_text_atomic
 from drlhf_algos.benchmark.suite import ensure_dataset
+from drlhf_algos.dataset_env import dataset_env
 from drlhf_algos.methods.sigma_check import RATIOS, CheckRow, CheckSetup, check_config, run_check
 from drlhf_algos.preferences import from_minari
 
