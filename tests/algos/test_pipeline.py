@@ -8,7 +8,7 @@ import pytest
 
 from drlhf_algos import pipeline
 from drlhf_algos.benchmark import RunSpec, run_sweep
-from drlhf_algos.benchmark.dataset_env import dataset_env
+from drlhf_algos.dataset_env import dataset_env
 from drlhf_algos.methods import method_config
 from drlhf_algos.preferences import from_minari
 
