@@ -1,12 +1,14 @@
 """Relabelling: per-step reward mean and std for every transition of a dataset, in flat order.
 
 Markovian models score every step independently. A transformer (``context_length = T``) is run over windows that
-never cross an episode boundary: window ``k`` of an episode covers steps ``k * stride .. k * stride + T - 1``; the
-first window supplies steps ``0 .. T - 1`` and each later window only its last ``stride`` steps, so every step is
-scored exactly once, with between ``T - stride`` and ``T - 1`` earlier steps of context (and all available history
-near an episode's start). The default ``stride = T`` cuts episodes into consecutive segments, which gives each step
-the same context distribution as training on segments of length T (uniform 0..T-1); ``stride = 1`` gives every step
-full context at T times the cost.
+never cross an episode boundary and that are segments it was trained on: each starts in ``0 .. L - T`` of its
+episode (length ``L >= T``; a shorter episode is one window, as the query sampler makes it one segment). Window
+``k`` starts at ``min(k * stride, L - T)``: the last one ends at the episode's end instead of running past it into
+padding, a start no training segment has. The first window supplies steps ``0 .. T - 1`` and each later window only
+the steps after the previous one's end, so every step is scored exactly once, with between ``T - stride`` and
+``T - 1`` earlier steps of context (and all available history near an episode's start). The default ``stride = T``
+cuts episodes into consecutive segments (the last one overlapping its predecessor); ``stride = 1`` gives every
+step full context at T times the cost.
 """
 
 from __future__ import annotations
@@ -42,7 +44,10 @@ def window_layout(episode_lengths: np.ndarray, length: int, stride: int) -> tupl
     counts = 1 + np.maximum(lengths - length + stride - 1, 0) // stride  # 1 + ceil(max(L - T, 0) / stride)
     episodes = np.repeat(np.arange(lengths.size), counts)
     k = np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts)  # window number within episode
-    return episodes, k * stride, np.where(k == 0, 0, length - stride)
+    last_start = np.maximum(lengths - length, 0)[episodes]
+    starts = np.minimum(k * stride, last_start)
+    previous_end = (k - 1) * stride + length  # one past the previous window's last step
+    return episodes, starts, np.where(k == 0, 0, previous_end - starts)
 
 
 @torch.no_grad()

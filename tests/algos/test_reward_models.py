@@ -172,6 +172,24 @@ def test_window_layout_scores_every_step_once(length, stride):
             if s + p < lengths[e]:
                 hits[offsets[e] + s + p] += 1
     assert np.all(hits == 1)
+    # every window is a segment the query sampler can draw: start in 0 .. L - T (0 for an episode shorter than T)
+    np.testing.assert_array_less(-1, starts)
+    np.testing.assert_array_less(starts, np.maximum(lengths[episodes] - length, 0) + 1)
+    first = np.r_[True, episodes[1:] != episodes[:-1]]
+    assert np.all(keep_from[first] == 0)
+    assert np.all((keep_from[~first] >= length - stride) & (keep_from[~first] < length))
+
+
+def test_relabel_scores_an_episode_end_from_a_window_that_ends_there(data):
+    """Length-11 episodes, T = 4: the last window starts at 7 (steps 7..10), not at 8 with a padded step the model
+    never saw in training; steps 8..10 are its positions 1..3 and step 7 keeps the previous window's score."""
+    model = _fitted_models(data)["distributional"]
+    labels = relabel(model, data)
+    with torch.no_grad():
+        seg = gather_windows(data, np.array([2, 2]), np.array([7, 4]), 4)
+        mean, _ = model.predict(seg.observations, seg.actions)
+    np.testing.assert_allclose(labels.mean[2 * 11 + 8 : 2 * 11 + 11], mean[0, 1:].numpy(), atol=1e-6)
+    assert labels.mean[2 * 11 + 7] == pytest.approx(float(mean[1, 3]), abs=1e-6)
 
 
 def test_relabel_matches_direct_predictions_in_flat_order(data):
