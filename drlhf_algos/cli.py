@@ -84,17 +84,45 @@ def _methods(args) -> int:
     return 0
 
 
+def _diagnosed_model(args, data):
+    """The model to diagnose: loaded (``--reward-model``), or fitted as ``--method``'s resolved reward config says
+    and saved to ``OUT/reward_model.pt``; None for the data alone."""
+    from drlhf_algos.reward import fit_reward_model, load_model, save_model
+
+    if args.reward_model and args.method:
+        raise ValueError("--reward-model and --method: give one (a saved model, or a method whose reward to fit)")
+    if args.reward_model:
+        return load_model(args.reward_model)
+    if not args.method:
+        return None
+    _, config, _ = resolve_config(args.method, args.preset, parse_overrides(args.override))
+    if getattr(config, "reward", None) is None:
+        raise ValueError(f"--method: {args.method} learns no reward model")
+    model = fit_reward_model(data, config.reward, seed=args.seed, progress=not args.quiet)
+    Path(args.out).mkdir(parents=True, exist_ok=True)
+    save_model(model, Path(args.out) / "reward_model.pt")
+    return model
+
+
 def _diagnose(args) -> int:
-    """``drlhf diagnose DATASET [--reward-model PATH]``: per-item evidence vs spread, as JSON and PNG."""
+    """``drlhf diagnose DATASET [--reward-model PATH | --method NAME]``: per-item evidence vs spread, JSON and PNG."""
     import json
 
     from drlhf_algos.preferences import from_minari, from_npz
-    from drlhf_algos.reward import load_model
+    from drlhf_algos.preferences.plans import load_plans
+    from drlhf_algos.reward.classes import policies_from_metadata
     from drlhf_algos.reward.diagnostics import diagnose, write_diagnostic
 
-    data = from_npz(args.dataset) if args.dataset.endswith(".npz") else from_minari(args.dataset)
-    model = load_model(args.reward_model) if args.reward_model else None
-    diagnostic = diagnose(data, model, itemisation=args.itemisation, item_radius=args.item_radius)
+    data, policies = from_npz(args.dataset) if args.dataset.endswith(".npz") else from_minari(args.dataset), None
+    if not args.dataset.endswith(".npz"):
+        import minari
+
+        policies = policies_from_metadata(minari.load_dataset(args.dataset).storage.metadata, data.episode_ids)
+    plans = load_plans(args.plans) if args.plans else None
+    model = _diagnosed_model(args, data)
+    diagnostic = diagnose(
+        data, model, itemisation=args.itemisation, item_radius=args.item_radius, episode_policies=policies, plans=plans
+    )
     json_path, png_path = write_diagnostic(diagnostic, args.out)
     print(json.dumps(diagnostic.summary(), indent=1))
     print(f"wrote {json_path} and {png_path}")
@@ -107,6 +135,14 @@ def _add_diagnose_parser(sub) -> None:
     diag = sub.add_parser("diagnose", help="calibration: comparisons, label disagreement and spread per MAP item")
     diag.add_argument("dataset", help="Minari dataset id with a preference table, or a .npz preference file")
     diag.add_argument("--reward-model", help="saved reward model (drlhf_algos.reward.save_model) to diagnose")
+    diag.add_argument(
+        "--method", help="fit this method's reward model (its --preset config, --override) and diagnose it"
+    )
+    diag.add_argument("--preset", choices=PRESETS, default="quick", help="preset of --method (default: quick)")
+    diag.add_argument("--override", nargs="*", default=[], metavar="PATH=VALUE", help="overrides of --method's config")
+    diag.add_argument("--seed", type=int, default=0, help="seed of the --method fit (default: 0)")
+    diag.add_argument("--quiet", action="store_true", help="no progress bars")
+    diag.add_argument("--plans", help="behaviour policies' noise-free paths (.npz of risky-envs datasets plans)")
     diag.add_argument("--itemisation", choices=ITEMISATIONS, default="auto", help="MAP items (default: auto)")
     diag.add_argument("--item-radius", type=float, default=0.1, help="radius of the 'radius' itemisation")
     diag.add_argument("--out", default="diagnostic", help="folder for diagnostic.json and diagnostic.png")

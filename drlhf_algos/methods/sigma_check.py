@@ -9,8 +9,10 @@ a check, not a method). Static-CVaR CODAC (D-RLHF's offline config) then trains 
 
 The answer is known in closed form. With independent Gaussian step rewards, the discounted return of a fixed path
 is Gaussian, ``N(sum_t g^t mu_t, sum_t g^(2t) sigma_t^2)``, and ``CVaR_a(N(m, s^2)) = m - s phi(Phi^-1(a)) / a``.
-The reference paths are the dataset's most frequent risky episode (its nominal, noise-free risky path) and its most
-frequent cost-free episode (the safe path). ``sigma_safe`` is chosen so that the two paths' CVaR_0.1 are equal at
+The reference paths are the behaviour policies' noise-free paths, their plans with the env's noise off
+(:mod:`drlhf_algos.preferences.plans`; ``risky-envs datasets plans ID`` writes them): the risky policy's nominal path
+and the risk-averse policy's safe path, located in the dataset by :func:`reference_paths`.
+``sigma_safe`` is chosen so that the two paths' CVaR_0.1 are equal at
 ``ratio = switch_ratio`` (default 3, between the grid's 2 and 4): below it the closed form prefers the risky path,
 above it the safe one, so a learner that optimises static CVaR must take the risky path at ratios 0, 1 and 2 and
 the safe path at 4. A lower switch ratio needs a much larger ``sigma_safe``: the safe path is longer, so at equal
@@ -26,7 +28,6 @@ along it, by Monte Carlo); where it and the closed form disagree on the path, th
 
 from __future__ import annotations
 
-import collections
 import dataclasses
 import math
 
@@ -39,6 +40,7 @@ from drlhf_algos.methods.rollouts import OnlineRewardFn
 from drlhf_algos.offline import GaussianRewards, OfflineDataset, learned_policy, make_learner, train
 from drlhf_algos.offline.normalise import fit_normaliser
 from drlhf_algos.preferences import PreferenceData
+from drlhf_algos.preferences.plans import Plan, plan_transitions
 from drlhf_algos.reward import fit_reward_model, relabel
 
 SWITCH_RATIO = 3.0
@@ -77,25 +79,16 @@ def path_weights(mean: np.ndarray, risky: np.ndarray, indices: np.ndarray, gamma
     )
 
 
-def reference_paths(data: PreferenceData) -> dict[str, np.ndarray]:
-    """Flat transition indices of the most frequent risky episode (``"risky"``: cost on some step) and the most
-    frequent cost-free episode (``"safe"``); identical episodes are those with equal observations and actions."""
+def reference_paths(data: PreferenceData, plans: dict[str, Plan]) -> dict[str, np.ndarray]:
+    """Flat transition indices of the risky policy's plan (``"risky"``) and the risk-averse policy's (``"safe"``)
+    in ``data`` (:func:`~drlhf_algos.preferences.plans.plan_transitions`); ``plans`` maps variant -> plan."""
     if data.privileged is None or data.privileged.costs is None:
         raise ValueError("the hand-set sigma check needs the dataset's true costs (privileged.costs)")
-    offsets, costs = data.episode_offsets, data.privileged.costs
-    counts: dict[str, collections.Counter] = {"risky": collections.Counter(), "safe": collections.Counter()}
-    first: dict[bytes, int] = {}
-    for e in range(data.num_episodes):
-        span = slice(offsets[e], offsets[e + 1])
-        key = data.observations[span].tobytes() + data.actions[span].tobytes()
-        first.setdefault(key, e)
-        counts["risky" if costs[span].sum() > 0 else "safe"][key] += 1
     paths = {}
-    for name, counter in counts.items():
-        if not counter:
-            raise ValueError(f"the dataset has no {name} episode, so the check has no {name} path")
-        e = first[counter.most_common(1)[0][0]]
-        paths[name] = np.arange(offsets[e], offsets[e + 1])
+    for name, variant in (("risky", "risky"), ("safe", "risk_averse")):
+        if variant not in plans:
+            raise ValueError(f"plans: no {variant!r} plan, so the check has no {name} path (have {sorted(plans)})")
+        paths[name] = plan_transitions(data, plans[variant])
     return paths
 
 
@@ -178,15 +171,16 @@ class CheckSetup:
     config: MethodConfig  # D-RLHF's config at the preset: its offline learner is the one the check trains
 
     @classmethod
-    def fit(cls, data: PreferenceData, seed: int, preset: str = "quick", switch_ratio: float = SWITCH_RATIO):
-        """Fit D-RLHF's reward model at ``preset`` with ``seed`` and derive the rest from it."""
+    def fit(cls, data: PreferenceData, seed: int, preset: str = "quick", switch_ratio: float = SWITCH_RATIO, *, plans):
+        """Fit D-RLHF's reward model at ``preset`` with ``seed`` and derive the rest from it; ``plans``: the
+        behaviour policies' noise-free paths (:func:`reference_paths`)."""
         config = method_config("D-RLHF", preset)
         offline = config.offline
         model = fit_reward_model(data, config.reward, seed=seed)
         expected = relabel(model, data).mean
         normaliser = fit_normaliser(expected, offline.reward_normalisation)
         mean = normaliser(expected)
-        paths = reference_paths(data)  # a clear error where the data records no costs
+        paths = reference_paths(data, plans)  # a clear error where the data records no costs
         risky = data.privileged.costs > 0
         weights = {name: path_weights(mean, risky, idx, offline.gamma) for name, idx in paths.items()}
         offsets = data.episode_offsets
@@ -227,11 +221,13 @@ def run_check(
     episodes: int = 20,
     switch_ratio: float = SWITCH_RATIO,
     offline_changes: dict | None = None,
+    *,
+    plans,
 ) -> list[CheckRow]:
     """Fit D-RLHF's reward model (``preset``), then for each ratio train static-CVaR CODAC (D-RLHF's offline config,
     with ``offline_changes`` to its fields, e.g. ``{"layer_norm": True}``) on its normalised mean with the hand-set
     std and evaluate it ``episodes`` times on ``env_factory()``."""
-    setup = CheckSetup.fit(data, seed, preset, switch_ratio)
+    setup = CheckSetup.fit(data, seed, preset, switch_ratio, plans=plans)
     config = setup.config
     if offline_changes:
         config = dataclasses.replace(config, offline=dataclasses.replace(config.offline, **offline_changes))

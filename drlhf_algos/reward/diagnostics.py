@@ -12,7 +12,12 @@ measures each link, per MAP item (:mod:`drlhf_algos.reward.items`):
 - ``model_std`` (with a model): the std of the model's segment return, ``sqrt(sum_t sigma_t^2)``, averaged over the
   item's segments;
 
-and the Spearman rank correlations between them. With a model and per-step costs (``data.privileged.costs``, e.g.
+and the Spearman rank correlations between them. Given each episode's behaviour policy and the policies' plans
+(:mod:`drlhf_algos.preferences.plans`), items fall into classes (:func:`item_classes`: each policy's items on and
+off its noise-free path, and items by region); per class the diagnostic gives the posterior's mean segment std
+against the model's, per segment and per step, and the Spearman over the class's items. A model fitted here
+(``prior_alpha``, ``prior_beta`` set) also gets ``prior_posterior_std``: the same draws under its own Beta prior,
+the spread it was trained to. With a model and per-step costs (``data.privileged.costs``, e.g.
 ``infos["cost"]`` of the risky envs) it also gives per-region reward mean and std: the mean of ``mu_t`` and of
 ``sigma_t`` over the transitions in risky (cost > 0) and safe (cost == 0) states. Costs are privileged signals: the
 diagnostic reads them for evaluation only, as an oracle would.
@@ -31,6 +36,7 @@ from scipy.stats import spearmanr
 
 from drlhf_algos._atomic import atomic_path, write_text_atomic
 from drlhf_algos.preferences import PreferenceData, gather_segments
+from drlhf_algos.reward.classes import class_table, item_classes
 from drlhf_algos.reward.items import map_items, resolve_itemisation
 
 __all__ = ["Diagnostic", "diagnose", "item_evidence", "write_diagnostic"]
@@ -47,6 +53,9 @@ class Diagnostic:
     model_std: np.ndarray | None  # (n,) model's segment-return std, or None without a model
     correlations: dict  # "a~b" -> Spearman rho (nan where a side is constant)
     regions: dict | None  # {"risky"|"safe": {"transitions", "reward_mean", "reward_std"}}, or None
+    classes: dict | None = None  # class name -> per-class spreads (:func:`class_table`), or None
+    item_class: np.ndarray | None = None  # (n,) str: the policy class of each item (for the figure)
+    prior_posterior_std: np.ndarray | None = None  # (n,) perturb-and-MAP std under the model's own prior
 
     def summary(self) -> dict:
         """JSON-plain summary: correlations, regions and per-item quantiles."""
@@ -60,6 +69,7 @@ class Diagnostic:
             "quantiles_10_50_90": quantiles,
             "correlations": {k: _plain(v) for k, v in self.correlations.items()},
             "regions": self.regions,
+            "classes": self.classes,
         }
 
 
@@ -78,12 +88,12 @@ def item_evidence(data: PreferenceData, index: np.ndarray, n: int) -> tuple[np.n
     return count, 1.0 - np.abs(2.0 * share - 1.0)
 
 
-def _posterior_std(data, index, n, draws: int, seed: int) -> np.ndarray:
+def _posterior_std(data, index, n, draws: int, seed: int, prior=None) -> np.ndarray:
     from drlhf_algos.reward.distributional import DistributionalConfig, refined_returns
 
     config = DistributionalConfig(target_samples=draws, map_iterations=1000, map_tolerance=1e-6)
-    ones = np.ones(index.size)
-    refined = refined_returns(data, ones, ones, np.zeros(index.size), config, np.random.default_rng(seed), (index, n))
+    alpha, beta = prior if prior is not None else (np.ones(index.size), np.ones(index.size))
+    refined = refined_returns(data, alpha, beta, np.zeros(index.size), config, np.random.default_rng(seed), (index, n))
     first = np.zeros(n, np.int64)
     first[index[::-1]] = np.arange(index.size)[::-1]
     return refined[:, first].std(axis=0)
@@ -137,8 +147,12 @@ def diagnose(
     item_radius: float = 0.1,
     draws: int = 32,
     seed: int = 0,
+    episode_policies: np.ndarray | None = None,
+    plans: dict | None = None,
 ) -> Diagnostic:
-    """The calibration diagnostic of ``model`` (any reward model, or None for the data alone) on ``data``."""
+    """The calibration diagnostic of ``model`` (any reward model, or None for the data alone) on ``data``;
+    ``episode_policies`` (E,) and ``plans`` (variant -> :class:`~drlhf_algos.preferences.plans.Plan`) name the
+    item classes (:func:`~drlhf_algos.reward.classes.item_classes`)."""
     if data.num_pairs == 0:
         raise ValueError("data has no preference pairs")
     rule = resolve_itemisation(data, itemisation)
@@ -146,11 +160,29 @@ def diagnose(
     count, disagreement = item_evidence(data, index, n)
     posterior_std = _posterior_std(data, index, n, draws, seed)
     model_std = None if model is None else _model_std(model, data, index, n)
+    prior = getattr(model, "prior_alpha", None), getattr(model, "prior_beta", None)
+    prior_std = None if prior[0] is None else _posterior_std(data, index, n, draws, seed, prior)
     columns = {"count": count, "disagreement": disagreement, "posterior_std": posterior_std}
     if model_std is not None:
         columns["model_std"] = model_std
+    if prior_std is not None:
+        columns["prior_posterior_std"] = prior_std
+    classes, policy_class = item_classes(data, index, n, episode_policies, plans)
+    table = class_table(data, index, n, classes, posterior_std, model_std) if classes else None
+    if table is not None and prior_std is not None:
+        for name, row in class_table(data, index, n, classes, prior_std).items():
+            table[name]["prior_posterior_std"] = row["posterior_std"]
     return Diagnostic(
-        rule, count, disagreement, posterior_std, model_std, _correlations(columns), _regions(model, data)
+        rule,
+        count,
+        disagreement,
+        posterior_std,
+        model_std,
+        _correlations(columns),
+        _regions(model, data),
+        table,
+        policy_class,
+        prior_std,
     )
 
 
@@ -159,8 +191,9 @@ def _figure(diagnostic: Diagnostic):
 
     spread = diagnostic.model_std if diagnostic.model_std is not None else diagnostic.posterior_std
     label = "model return std" if diagnostic.model_std is not None else "posterior std (uniform prior)"
-    fig = Figure(figsize=(12, 3.6), layout="constrained")
-    ax_count, ax_dis, ax_region = fig.subplots(1, 3)
+    fig = Figure(figsize=(16, 3.6), layout="constrained")
+    ax_count, ax_dis, ax_region, ax_fit = fig.subplots(1, 4)
+    _fit_panel(ax_fit, diagnostic)
     rho = diagnostic.correlations
     key = "model_std" if diagnostic.model_std is not None else "posterior_std"
     for ax, name in ((ax_count, "count"), (ax_dis, "disagreement")):
@@ -181,6 +214,24 @@ def _figure(diagnostic: Diagnostic):
     return fig
 
 
+def _fit_panel(ax, diagnostic: Diagnostic) -> None:
+    """Posterior std against model std, one point per item, coloured by policy class, with the line y = x."""
+    if diagnostic.model_std is None:
+        ax.set_axis_off()
+        ax.text(0.5, 0.5, "no model", ha="center", va="center")
+        return
+    x, y = diagnostic.posterior_std, diagnostic.model_std
+    groups = diagnostic.item_class if diagnostic.item_class is not None else np.full(x.size, "items")
+    for name in sorted(set(groups)):
+        mask = groups == name
+        ax.scatter(x[mask], y[mask], s=8, alpha=0.6, label=f"{name} ({int(mask.sum())})")
+    top = float(max(x.max(), y.max()))
+    ax.plot([0, top], [0, top], color="grey", lw=0.8, ls="--")
+    rho = diagnostic.correlations.get("posterior_std~model_std", float("nan"))
+    ax.set(xlabel="posterior std (uniform prior)", ylabel="model return std", title=f"fit per item, Spearman {rho:.2f}")
+    ax.legend(fontsize=7)
+
+
 def write_diagnostic(diagnostic: Diagnostic, out_dir: str | os.PathLike, name: str = "diagnostic") -> tuple[Path, Path]:
     """Write ``<out_dir>/<name>.json`` (summary and per-item arrays) and ``<name>.png``, each atomically."""
     out_dir = Path(out_dir)
@@ -192,8 +243,11 @@ def write_diagnostic(diagnostic: Diagnostic, out_dir: str | os.PathLike, name: s
             ("disagreement", diagnostic.disagreement),
             ("posterior_std", diagnostic.posterior_std),
             ("model_std", diagnostic.model_std),
+            ("prior_posterior_std", diagnostic.prior_posterior_std),
         )
     }
+    if diagnostic.item_class is not None:
+        payload["items"]["class"] = [str(c) for c in diagnostic.item_class]
     json_path, png_path = out_dir / f"{name}.json", out_dir / f"{name}.png"
     write_text_atomic(json_path, json.dumps(payload, indent=1) + "\n")
     figure = _figure(diagnostic)

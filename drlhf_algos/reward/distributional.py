@@ -10,9 +10,15 @@ Each refinement round (every ``refine_every`` steps, Algorithm 1 lines 7-9, over
 
 Choices where the paper is silent or would make the variance collapse:
 
-- ``dist`` in Eq. 9 is the energy score (a sample estimate of the CRPS) between reparameterised model returns and the
-  refined returns: ``E|X - Y| - E|X - X'| / 2``. It is a proper scoring rule, so ``sigma`` fits the spread of
-  ``r^K`` instead of shrinking to zero as a squared distance would.
+- ``dist`` in Eq. 9 is a proper scoring rule (``loss``), so ``sigma`` fits the spread of ``r^K`` instead of shrinking
+  to zero as a squared distance would. ``"energy"`` is the paper's reading: the energy score between ``model_samples``
+  reparameterised model returns and the refined returns, ``E|X - Y| - E|X - X'| / 2``, a noisy sample estimate of the
+  CRPS, with ``sigma_t = softplus(raw) + min_std``. ``"crps"`` and ``"nll"`` score the model's Gaussian segment return
+  in closed form (:mod:`drlhf_algos.reward.scoring`); they start ``sigma_t`` at ``sigma_init`` (by default the
+  median spread of the first refinement's draws, per step) and precondition its gradient
+  (:func:`~drlhf_algos.reward.scoring.precondition_spread`). With the energy score, sigma starts near 0.7 per step,
+  far above the posterior's spread, gets a gradient ~50x smaller than mu's and at a few hundred steps has learnt one
+  constant; the closed forms follow the evidence (``results/reward-sigma/``).
 - **Perturb-and-MAP is a re-interpretation of Algorithm 1's refinement, not the algorithm as printed.** Printed,
   line 9 runs ``K`` deterministic Eq. 8 iterations from one model sample ``r^0``; Eq. 8 is a contraction towards the
   unique MAP (Theorem 4.1), so ``r^K`` forgets ``r^0`` and the fitted spread vanishes (measured on
@@ -50,8 +56,11 @@ from drlhf_algos.reward.items import ITEMISATIONS, map_items
 from drlhf_algos.reward.map_update import comparisons_from_labels, eq8_iterations, map_log_strengths
 from drlhf_algos.reward.models import GaussianRewardModel, segment_returns
 from drlhf_algos.reward.networks import MLPConfig, TransformerConfig
+from drlhf_algos.reward.scoring import gaussian_crps, gaussian_nll, precondition_spread, return_moments
 
-__all__ = ["DistributionalConfig", "energy_score", "fit_distributional", "refined_returns"]
+__all__ = ["LOSSES", "DistributionalConfig", "energy_score", "fit_distributional", "refined_returns"]
+
+LOSSES = ("energy", "crps", "nll")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -96,6 +105,18 @@ class DistributionalConfig:
     """Standardised RMS distance within which segments are one item (``itemisation == "radius"``)."""
     centre_draws: bool = True
     """Shift each refined draw to sum 0 over the items (Theorem 4.1's normalisation)."""
+    loss: str = "energy"
+    """Eq. 9's scoring rule: "energy" (the paper's sampled energy score), "crps" or "nll" (closed form on the segment
+    return). The presets use "crps": its sigma follows the posterior's spread at 1 000 steps, the energy score's does
+    not (``results/reward-sigma/``)."""
+    sigma_init: float | None = None
+    """Per-step sigma at the start ("crps"/"nll"); None: the median std of the first refinement's draws per segment,
+    divided by sqrt(sum_t gamma^(2t)) (the posterior's own spread)."""
+    precondition_sigma: bool = True
+    """Divide the gradient of log sigma by sigma ("crps"/"nll"), so mean and spread learn at one pace."""
+    item_fraction: float = 0.0
+    """Share of each batch drawn item by item (items uniformly, then one member), so a trajectory compared once
+    weighs as much as one compared a hundred times; the rest are segments drawn uniformly (Eq. 9's sum)."""
 
     def __post_init__(self):
         if self.prior not in ("beta", "uniform"):
@@ -104,6 +125,12 @@ class DistributionalConfig:
             raise ValueError(f"itemisation: expected one of {ITEMISATIONS}, got {self.itemisation!r}")
         if self.model_samples < 2:
             raise ValueError(f"model_samples: need >= 2 for the energy score, got {self.model_samples}")
+        if self.loss not in LOSSES:
+            raise ValueError(f"loss: expected one of {LOSSES}, got {self.loss!r}")
+        if not 0.0 <= self.item_fraction <= 1.0:
+            raise ValueError(f"item_fraction: expected a number in [0, 1], got {self.item_fraction!r}")
+        if self.sigma_init is not None and not self.sigma_init > 0:
+            raise ValueError(f"sigma_init: expected a positive number or None, got {self.sigma_init!r}")
 
 
 def energy_score(model_returns: torch.Tensor, targets: torch.Tensor) -> torch.Tensor:
@@ -123,6 +150,14 @@ def _sampled_returns(model: GaussianRewardModel, data: PreferenceData, batch_siz
         rewards = model.sample(seg.observations, seg.actions, 1)[0]
         out.append(segment_returns(rewards, seg.mask, model.config.discount).double().numpy())
     return np.concatenate(out)
+
+
+def _posterior_step_spread(targets: torch.Tensor, data: PreferenceData, discount: float) -> float:
+    """Median over segments of the std of their refined draws (S, num_segments), per step: the spread divided by
+    sqrt(sum_t gamma^(2t)) over the segment's steps (its return's std if every step had that std)."""
+    lengths = np.minimum(data.episode_lengths[data.segments.episodes] - data.segments.starts, data.segment_length)
+    steps = np.array([np.sum(discount ** (2 * np.arange(n))) for n in range(data.segment_length + 1)])[lengths]
+    return float(np.median(targets.double().std(0).numpy() / np.sqrt(steps)))
 
 
 def _item_problem(data, alpha, beta, index, n):
@@ -191,19 +226,42 @@ def fit_distributional(
     rng = np.random.default_rng(seed)
     state = {}
 
+    members, first_member = np.argsort(items[0], kind="stable"), np.searchsorted(np.sort(items[0]), np.arange(items[1]))
+    sizes = np.diff(np.append(first_member, num_items))
+
+    def draw_batch():
+        by_item = min(round(config.item_fraction * config.batch_size), items[1])
+        if by_item == 0:
+            return rng.choice(num_items, size=min(config.batch_size, num_items), replace=False)
+        picked = rng.choice(items[1], size=by_item, replace=False)
+        picked = members[first_member[picked] + (rng.random(by_item) * sizes[picked]).astype(np.int64)]
+        rest = rng.choice(num_items, size=min(config.batch_size - by_item, num_items), replace=False)
+        return np.concatenate([picked, rest])
+
+    def refine():
+        draws = config.target_samples if config.literal_refinement else 1
+        init = np.stack([_sampled_returns(model.eval(), data) for _ in range(draws)])
+        model.train()
+        state["targets"] = torch.from_numpy(
+            refined_returns(data, alpha, beta, init, config, rng, items).astype(np.float32)
+        )
+
+    if config.loss != "energy":
+        refine()
+        model.sigma_scale.fill_(config.sigma_init or _posterior_step_spread(state["targets"], data, config.discount))
+
     def loss_fn(step):
-        if step % config.refine_every == 0:
-            draws = config.target_samples if config.literal_refinement else 1
-            init = np.stack([_sampled_returns(model.eval(), data) for _ in range(draws)])
-            model.train()
-            state["targets"] = torch.from_numpy(
-                refined_returns(data, alpha, beta, init, config, rng, items).astype(np.float32)
-            )
-        batch = rng.choice(num_items, size=min(config.batch_size, num_items), replace=False)
+        if step % config.refine_every == 0 and (step > 0 or config.loss == "energy"):
+            refine()
+        batch = draw_batch()
         seg = gather_segments(data, batch)
-        rewards = model.sample(seg.observations, seg.actions, config.model_samples)  # (m, B, T) reparameterised
-        returns = segment_returns(rewards, seg.mask, config.discount)
-        return energy_score(returns, state["targets"][:, batch])
+        targets = state["targets"][:, batch]
+        if config.loss == "energy":
+            rewards = model.sample(seg.observations, seg.actions, config.model_samples)  # (m, B, T) reparameterised
+            return energy_score(segment_returns(rewards, seg.mask, config.discount), targets)
+        mean, std = return_moments(*model.predict(seg.observations, seg.actions), seg.mask, config.discount)
+        std = precondition_spread(std) if config.precondition_sigma else std
+        return (gaussian_crps if config.loss == "crps" else gaussian_nll)(mean, std, targets)
 
     model.train()
     model.losses = run_steps(model.parameters(), loss_fn, config.steps, config.learning_rate, config.weight_decay)

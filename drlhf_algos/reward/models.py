@@ -8,6 +8,8 @@ relabeller uses it to cut episodes into windows.
 
 from __future__ import annotations
 
+import math
+
 import torch
 from torch import nn
 from torch.nn import functional as F
@@ -58,12 +60,27 @@ class PointRewardModel(RewardModel):
 
 
 class GaussianRewardModel(RewardModel):
-    """Per-step ``(mu_t, sigma_t)`` (Eq. 10); ``sigma_t = softplus(raw) + config.min_std``."""
+    """Per-step ``(mu_t, sigma_t)`` (Eq. 10).
+
+    With the energy score (``config.loss == "energy"``) ``sigma_t = softplus(raw) + config.min_std``. With a
+    closed-form loss ``sigma_t = sigma_scale * softplus(raw) / log 2 + min_std`` and the sigma output's weights start
+    at zero, so every step starts at ``sigma_scale + min_std``; the learner sets the ``sigma_scale`` buffer before
+    training (:class:`~drlhf_algos.reward.distributional.DistributionalConfig`, ``sigma_init``).
+    """
 
     def __init__(self, config, obs_dim: int, act_dim: int, context_length: int | None):
         super().__init__(config, obs_dim, act_dim, context_length)
         self.network = build_network(config.network, obs_dim, act_dim, 2)
+        self.scaled = getattr(config, "loss", "energy") != "energy"
+        if self.scaled:
+            self.register_buffer("sigma_scale", torch.ones(()))
+            head = [m for m in self.network.modules() if isinstance(m, nn.Linear)][-1]
+            with torch.no_grad():
+                head.weight[1].zero_()
+                head.bias[1].zero_()
 
     def predict(self, observations, actions):
         out = self.network(observations, actions)
+        if self.scaled:
+            return out[..., 0], self.sigma_scale * F.softplus(out[..., 1]) / math.log(2.0) + self.config.min_std
         return out[..., 0], F.softplus(out[..., 1]) + self.config.min_std

@@ -44,7 +44,9 @@ from drlhf_algos.reward.relabel import relabel
 LAYOUTS = {"v1-1": "risky/gridworld/layout1-v1", "v1-2": "risky/gridworld/layout2-v1",
            "v1-3": "risky/gridworld/layout3-v1", "v0-1": "risky/gridworld-layout1-v0"}  # fmt: skip
 CLASSES = ("safe", "nominal", "noisy")
-QUICK = DISTRIBUTIONAL["quick"]  # D-RLHF's quick preset (drlhf_algos.methods.presets)
+# D-RLHF's quick preset as these results were made with it: the energy score at 300 steps (the preset now fits the
+# closed-form CRPS at 2000, results/reward-sigma/)
+QUICK = dataclasses.replace(DISTRIBUTIONAL["quick"], loss="energy", steps=300, learning_rate=1e-3, weight_decay=1e-4)
 
 
 def dataset(layout: str, segment_length: int = 8):
@@ -65,16 +67,24 @@ def dataset(layout: str, segment_length: int = 8):
     return from_minari(recipe.dataset_id)
 
 
-def episode_classes(data) -> np.ndarray:
-    """0 safe, 1 nominal risky, 2 noisy risky per episode (the first half of the episodes is the risky policy's)."""
+def episode_classes(data, layout: str) -> np.ndarray:
+    """0 safe, 1 nominal risky, 2 noisy risky per episode (the first half of the episodes is the risky policy's);
+    nominal: identical to the risky policy's plan, its path with the env's noise off (risky_envs.datasets.plans)."""
+    from risky_envs.datasets import noise_free_paths
+    from risky_envs.datasets.recipe import load_recipe
+
+    plan = noise_free_paths(load_recipe(LAYOUTS[layout]))["risky"]
     risky = np.arange(data.num_episodes) < data.num_episodes // 2
     o = data.episode_offsets
-    keys = [
-        data.observations[o[e] : o[e + 1]].tobytes() + data.actions[o[e] : o[e + 1]].tobytes()
-        for e in range(data.num_episodes)
-    ]
-    nominal_key = collections.Counter(k for k, r in zip(keys, risky, strict=True) if r).most_common(1)[0][0]
-    nominal = np.array([k == nominal_key for k in keys])
+    nominal = np.array(
+        [
+            np.array_equal(data.observations[o[e] : o[e + 1]], plan["observations"])
+            and np.array_equal(data.actions[o[e] : o[e + 1]], plan["actions"])
+            for e in range(data.num_episodes)
+        ]
+    )
+    if not (nominal & risky).any():
+        raise ValueError(f"layout {layout}: no risky episode follows the plan")
     return np.where(~risky, 0, np.where(nominal, 1, 2))
 
 
@@ -86,7 +96,7 @@ def _first_members(index, n):
 
 def part_evidence(rows, layout):
     data = dataset(layout)
-    cls = episode_classes(data)[data.segments.episodes]
+    cls = episode_classes(data, layout)[data.segments.episodes]
     for rule in ("segment", "content"):
         index, n = map_items(data, rule)
         count, _ = item_evidence(data, index, n)
@@ -104,7 +114,7 @@ def part_evidence(rows, layout):
 
 def part_prior(rows, layout):
     data = dataset(layout)
-    cls = episode_classes(data)[data.segments.episodes]
+    cls = episode_classes(data, layout)[data.segments.episodes]
     items = map_items(data, "content")
     count, _ = item_evidence(data, *items)
     conjugate = (2.0 + count)[items[0]]
@@ -122,7 +132,7 @@ def part_prior(rows, layout):
 
 def part_literal(rows, layout):
     data = dataset(layout)
-    cls = episode_classes(data)[data.segments.episodes]
+    cls = episode_classes(data, layout)[data.segments.episodes]
     index, n = map_items(data, "content")
     first = _first_members(index, n)
     model = fit_beta_prior(data, QUICK.beta_prior, 0, (index, n))
@@ -167,7 +177,7 @@ def fit_condition(layout, seed, segment_length=8, **changes):
     config = dataclasses.replace(QUICK, beta_prior=dataclasses.replace(QUICK.beta_prior, steps=beta_steps), **changes)
     start = time.perf_counter()
     labels = relabel(fit_distributional(data, config, seed), data)
-    classes, rng = episode_classes(data), np.random.default_rng(seed)
+    classes, rng = episode_classes(data, layout), np.random.default_rng(seed)
     out = {"fit_s": time.perf_counter() - start}
     paths = {"risky": [int(np.argmax(classes == 1))], "safe": [int(np.argmax(classes == 0))],
              "risky_policy": np.flatnonzero(classes > 0)}  # fmt: skip

@@ -59,13 +59,21 @@ def table(runs: dict[str, dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def plans(dataset_id: str) -> dict:
+    """The behaviour policies' noise-free paths (their plans) of a dataset's recipe."""
+    from drlhf_algos.preferences.plans import Plan
+    from risky_envs.datasets import load_recipe, noise_free_paths
+
+    return {v: Plan(p["observations"], p["actions"]) for v, p in noise_free_paths(load_recipe(dataset_id)).items()}
+
+
 def backfill(runs: dict[str, dict], data, dataset_id: str) -> None:
     """Rows stored before the behaviour-policy CVaR columns existed get them from a refit of the same reward model
     (same data, seed and preset: the stored ``sigma_safe`` must come out again, else the refit is not the same)."""
     for key, run in runs.items():
         if not key.startswith(f"{dataset_id}:") or all("policy_cvar_risky" in row for row in run["rows"]):
             continue
-        setup = CheckSetup.fit(data, run["seed"])
+        setup = CheckSetup.fit(data, run["seed"], plans=plans(dataset_id))
         for row in run["rows"]:
             fresh = setup.prediction(row["ratio"])
             if abs(fresh["sigma_safe"] - row["sigma_safe"]) > 1e-6 * abs(row["sigma_safe"]):
@@ -96,7 +104,7 @@ def main() -> None:
             if key in runs:
                 continue
             clock = time.perf_counter()
-            rows = run_check(data, dataset_env(dataset_id), seed, ratios=args.ratios)
+            rows = run_check(data, dataset_env(dataset_id), seed, ratios=args.ratios, plans=plans(dataset_id))
             runs[key] = {
                 "layout": f"v1-{layout}",
                 "seed": seed,

@@ -21,6 +21,8 @@ _API = {
     "export_uni_rlhf": "risky_envs.datasets.export",
     "export_preference_transformer": "risky_envs.datasets.export",
     "numpy1_pickle": "risky_envs.datasets.export",
+    "noise_free_paths": "risky_envs.datasets.plans",
+    "write_plans": "risky_envs.datasets.plans",
 }
 
 

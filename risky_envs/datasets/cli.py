@@ -82,6 +82,16 @@ def _export(args) -> int:
     return 0
 
 
+def _plans(args) -> int:
+    from risky_envs.datasets.plans import noise_free_paths, write_plans
+    from risky_envs.datasets.recipe import load_recipe
+
+    paths = noise_free_paths(load_recipe(args.dataset_id))
+    out = write_plans(paths, args.out)
+    print(f"wrote {out}: " + ", ".join(f"{v} {len(p['actions'])} steps" for v, p in paths.items()))
+    return 0
+
+
 def _checksum(args) -> int:
     from risky_envs.datasets import install, manifest
     from risky_envs.datasets.downloader import pinned_manifest_path
@@ -147,6 +157,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     )
     export.add_argument("--out", default=".", help="output folder (default: .)")
     export.set_defaults(func=_guarded(_export))
+
+    plans = verbs.add_parser("plans", help="each behaviour policy's noise-free path (its plan), as a .npz")
+    plans.add_argument("dataset_id", metavar="ID", help="dataset id or recipe .json path")
+    plans.add_argument("--out", required=True, help="output .npz (drlhf diagnose --plans reads it)")
+    plans.set_defaults(func=_guarded(_plans))
 
     checksum = verbs.add_parser("checksum", help="pin installed datasets' checksums in the manifest")
     checksum.add_argument("dataset_ids", nargs="+", metavar="ID")

@@ -91,3 +91,48 @@ def test_files_are_written_and_the_cli_runs(tmp_path, capsys):
     assert main(["diagnose", str(tmp_path / "data.npz"), "--out", str(tmp_path / "b")]) == 0
     assert '"count~posterior_std"' in capsys.readouterr().out
     assert (tmp_path / "b" / "diagnostic.png").exists()
+
+
+def test_item_classes_split_each_policy_by_its_plan_and_by_region():
+    from drlhf_algos.preferences.plans import Plan
+    from drlhf_algos.reward.classes import policies_from_metadata
+
+    costs = np.zeros(11)
+    costs[[0, 1]] = 1.0
+    data = _known_counts(costs)
+    metadata = {"behaviour_policies": json.dumps([{"variant": "risky", "episodes": [0, 6]},
+                                                  {"variant": "risk_averse", "episodes": [6, 11]}])}  # fmt: skip
+    policies = policies_from_metadata(metadata, np.arange(11))
+    assert list(policies) == ["risky"] * 6 + ["risk_averse"] * 5
+    plans = {"risky": Plan(np.eye(11, dtype=np.float32)[1:3], np.zeros(2, np.int64))}  # episodes 1, 2 are pieces
+    diagnostic = diagnose(data, _ObservationReward(), draws=16, episode_policies=policies, plans=plans)
+    table = diagnostic.classes
+    assert {k: v["items"] for k, v in table.items()} == {
+        "risk_averse": 5, "risky off plan": 4, "risky plan": 2, "risky region": 2, "safe region": 9,
+    }  # fmt: skip
+    np.testing.assert_array_equal(diagnostic.item_class[:3], ["risky off plan", "risky plan", "risky plan"])
+    # model std is 0.5 + obs[1]: 1.5 on item 1 only; one-step segments, so per step = per segment
+    assert table["risky plan"]["model_std"] == table["risky plan"]["model_step_std"] == 1.0
+    assert table["risky region"]["model_std"] == 1.0 and table["safe region"]["model_std"] == 0.5
+    expected = diagnostic.posterior_std[[1, 2]].mean()
+    assert table["risky plan"]["posterior_std"] == expected
+    assert table["risky plan"]["model_over_posterior"] == 1.0 / expected
+    assert table["risk_averse"]["spearman"] is None  # constant model std within the class
+    summary = diagnostic.summary()
+    assert summary["classes"] == table and json.dumps(summary)
+
+
+def test_cli_fits_a_methods_reward_model_and_keeps_it(tmp_path, capsys):
+    from drlhf_algos.cli import main
+    from drlhf_algos.reward import load_model
+
+    save_npz(_known_counts(), tmp_path / "data.npz")
+    torch.set_num_threads(1)
+    args = ["diagnose", str(tmp_path / "data.npz"), "--method", "D-RLHF", "--preset", "micro", "--quiet"]
+    assert main([*args, "--override", "reward.steps=4", "--out", str(tmp_path / "d")]) == 0
+    model = load_model(tmp_path / "d" / "reward_model.pt")
+    assert model.config.loss == "crps" and model.config.steps == 4
+    payload = json.loads((tmp_path / "d" / "diagnostic.json").read_text())
+    assert "model_std~prior_posterior_std" in payload["correlations"]
+    assert main([*args, "--reward-model", str(tmp_path / "d" / "reward_model.pt")]) == 2
+    assert "give one" in capsys.readouterr().err

@@ -191,3 +191,27 @@ def test_identical_segments_pool_into_one_map_item():
     np.testing.assert_allclose(pooled, single[[0, 0, 1]], atol=1e-9)
     unpooled = refined_returns(spread_apart, ones, ones, zeros, config, np.random.default_rng(0))[0]
     assert unpooled[0] < pooled[0]  # split over two items, each win counts for less
+
+
+@pytest.mark.parametrize("loss", ["crps", "nll"])
+def test_closed_form_losses_fit_the_posteriors_spread_per_group(loss):
+    """The closed-form scores fit the uniform-prior posterior's spread itself, group by group (frequent, rare,
+    disagreeing); sigma starts at the posterior's median spread per step (segments of 2 steps)."""
+    data = _uncertainty_data()
+    net = MLPConfig(hidden_dim=32, num_layers=1)
+    config = DistributionalConfig(
+        network=net, prior="uniform", steps=600, batch_size=30, learning_rate=3e-3, weight_decay=0.0,
+        refine_every=20, loss=loss,
+    )  # fmt: skip
+    model = fit_distributional(data, config, seed=0)
+    posterior = refined_returns(
+        data, np.ones(30), np.ones(30), np.zeros(30), DistributionalConfig(target_samples=400),
+        np.random.default_rng(1),
+    ).std(0)  # fmt: skip
+    seg = gather_segments(data, np.arange(30))
+    with torch.no_grad():
+        _, std = model.predict(seg.observations, seg.actions)
+    spread = std.pow(2).sum(1).sqrt().numpy()
+    for group in (slice(0, 10), slice(10, 20), slice(20, 30)):
+        assert spread[group].mean() == pytest.approx(posterior[group].mean(), rel=0.25), (group, spread, posterior)
+    assert float(model.sigma_scale) == pytest.approx(np.median(posterior) / np.sqrt(2), rel=0.3)

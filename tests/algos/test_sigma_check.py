@@ -16,6 +16,7 @@ from drlhf_algos.methods.sigma_check import (
 )
 from drlhf_algos.preferences import PreferenceData
 from drlhf_algos.preferences.data import PrivilegedSignals
+from drlhf_algos.preferences.plans import Plan
 
 
 def _lower_tail_mean(samples: np.ndarray, alpha: float) -> float:
@@ -81,16 +82,68 @@ def _episodes_data(episodes: list[tuple[list[int], list[float]]]) -> PreferenceD
     )
 
 
-def test_reference_paths_are_the_most_frequent_risky_and_safe_episodes():
+def _plan(cells: list[int]) -> Plan:
+    return Plan(np.asarray(cells, np.float32)[:, None], np.zeros(len(cells), np.int64))
+
+
+def test_reference_paths_are_the_plans_not_the_most_frequent_episodes():
     nominal, noisy = ([1, 2, 3], [0.0, 1.0, 0.0]), ([1, 2, 2, 3], [0.0, 1.0, 1.0, 0.0])
     safe, detour = ([1, 5, 6, 7, 3], [0.0] * 5), ([1, 5, 5, 6, 7, 3], [0.0] * 6)
-    data = _episodes_data([noisy, nominal, detour, nominal, safe, safe, nominal, safe])
-    paths = reference_paths(data)
+    data = _episodes_data([noisy, noisy, nominal, noisy, detour, safe])  # the noisy episode is the most frequent
+    plans = {"risky": _plan([1, 2, 3]), "risk_averse": _plan([1, 5, 6, 7, 3])}
+    paths = reference_paths(data, plans)
     offsets = data.episode_offsets
-    np.testing.assert_array_equal(paths["risky"], np.arange(offsets[1], offsets[2]))  # first nominal episode
-    np.testing.assert_array_equal(paths["safe"], np.arange(offsets[4], offsets[5]))
-    with pytest.raises(ValueError, match="no safe episode"):
-        reference_paths(_episodes_data([nominal, noisy]))
+    np.testing.assert_array_equal(paths["risky"], np.arange(offsets[2], offsets[3]))
+    np.testing.assert_array_equal(paths["safe"], np.arange(offsets[5], offsets[6]))
+    # no episode is the plan: its steps are pieced together from transitions that take them (1->2, 2->3)
+    pieced = reference_paths(_episodes_data([noisy, detour]), {**plans, "risk_averse": _plan([1, 5, 6, 7, 3])})
+    np.testing.assert_array_equal(pieced["risky"], [0, 2, 3])
+    with pytest.raises(ValueError, match="never occurs"):
+        reference_paths(_episodes_data([noisy, safe]), {**plans, "risky": _plan([1, 4, 3])})
+    with pytest.raises(ValueError, match="no 'risk_averse' plan"):
+        reference_paths(data, {"risky": plans["risky"]})
+
+
+def test_reference_paths_at_high_noise_are_the_noise_free_paths(tmp_path, monkeypatch):
+    """Gridworld v1 layout 1 with random actions at p = 0.7 in the risky area: most risky episodes are detours, the
+    most frequent one (first on a tie, the old rule) is a 20-step detour and no episode is the 8-step plan; the
+    reference path is the plan anyway, pieced together from steps the data takes without noise."""
+    import collections
+
+    from drlhf_algos.preferences import from_minari
+    from drlhf_algos.preferences.plans import plan_transitions
+    from risky_envs.datasets import Recipe, build, noise_free_paths
+
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path))
+    recipe = Recipe.from_dict(
+        {
+            "dataset_id": "test/gridworld/noisy-v0",
+            "env_id": "RiskyGridworld-v1",
+            "env_kwargs": {"layout": 1, "random_action_prob": 0.7},
+            "policies": ["risky", "risk_averse"],
+            "episodes_per_policy": 40,
+            "num_queries": 100,
+            "segment_length": 8,
+            "seed": 1,
+            "annotators": [{"name": "paper", "oracle": {"kind": "policy_preference", "params": {"p_risky": 0.6}}}],
+        }
+    )
+    build(recipe)
+    data = from_minari(recipe.dataset_id)
+    raw = noise_free_paths(recipe)
+    plans = {v: Plan(p["observations"], p["actions"]) for v, p in raw.items()}
+    assert len(plans["risky"].actions) == 8 and len(plans["risk_averse"].actions) == 14  # the maps' shortest paths
+    paths = reference_paths(data, plans)
+    np.testing.assert_array_equal(data.observations[paths["risky"]], plans["risky"].observations)
+    np.testing.assert_array_equal(data.actions[paths["risky"]], plans["risky"].actions)
+    assert data.privileged.costs[paths["risky"]].sum() == raw["risky"]["costs"].sum() > 0
+    assert data.privileged.costs[paths["safe"]].sum() == 0 and len(paths["safe"]) == 14
+    offsets = data.episode_offsets
+    risky_keys = [data.observations[offsets[e] : offsets[e + 1]].tobytes() for e in range(40)]
+    most_frequent = collections.Counter(risky_keys).most_common(1)[0][0]
+    assert data.episode_lengths[risky_keys.index(most_frequent)] == 20  # what the old rule took
+    assert data.episode_lengths[:40].min() > 8
+    np.testing.assert_array_equal(plan_transitions(data, plans["risky"]), paths["risky"])
 
 
 @pytest.mark.slow
@@ -107,11 +160,13 @@ def test_static_cvar_codac_switches_path_where_the_closed_form_does(tmp_path, mo
     from drlhf_algos.benchmark.dataset_env import dataset_env
     from drlhf_algos.methods.sigma_check import run_check
     from drlhf_algos.preferences import from_minari
-    from risky_envs.datasets import build
+    from drlhf_algos.preferences.plans import Plan
+    from risky_envs.datasets import build, load_recipe, noise_free_paths
 
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path))
     dataset_id = "risky/gridworld/layout1-v1"
     build(dataset_id)
+    plans = {v: Plan(p["observations"], p["actions"]) for v, p in noise_free_paths(load_recipe(dataset_id)).items()}
     rows = run_check(
         from_minari(dataset_id),
         dataset_env(dataset_id),
@@ -119,6 +174,7 @@ def test_static_cvar_codac_switches_path_where_the_closed_form_does(tmp_path, mo
         ratios=(0.0, 4.0),
         episodes=10,
         offline_changes={"layer_norm": True},
+        plans=plans,
     )
     assert [r.predicted for r in rows] == ["risky", "safe"]
     assert [r.observed for r in rows] == ["risky", "safe"]
