@@ -152,6 +152,25 @@ def _sampled_returns(model: GaussianRewardModel, data: PreferenceData, batch_siz
     return np.concatenate(out)
 
 
+def _batch_sampler(items, num_items: int, config: DistributionalConfig, rng: np.random.Generator):
+    """A function drawing one batch of unique-segment indices: ``item_fraction`` of it item by item (items
+    uniformly, then one member uniformly), the rest segments uniformly without replacement."""
+    index, n = items
+    members, first_member = np.argsort(index, kind="stable"), np.searchsorted(np.sort(index), np.arange(n))
+    sizes = np.diff(np.append(first_member, num_items))
+
+    def draw() -> np.ndarray:
+        by_item = min(round(config.item_fraction * config.batch_size), n)
+        if by_item == 0:
+            return rng.choice(num_items, size=min(config.batch_size, num_items), replace=False)
+        picked = rng.choice(n, size=by_item, replace=False)
+        picked = members[first_member[picked] + (rng.random(by_item) * sizes[picked]).astype(np.int64)]
+        rest = rng.choice(num_items, size=min(config.batch_size - by_item, num_items), replace=False)
+        return np.concatenate([picked, rest])
+
+    return draw
+
+
 def _posterior_step_spread(targets: torch.Tensor, data: PreferenceData, discount: float) -> float:
     """Median over segments of the std of their refined draws (S, num_segments), per step: the spread divided by
     sqrt(sum_t gamma^(2t)) over the segment's steps (its return's std if every step had that std)."""
@@ -226,17 +245,7 @@ def fit_distributional(
     rng = np.random.default_rng(seed)
     state = {}
 
-    members, first_member = np.argsort(items[0], kind="stable"), np.searchsorted(np.sort(items[0]), np.arange(items[1]))
-    sizes = np.diff(np.append(first_member, num_items))
-
-    def draw_batch():
-        by_item = min(round(config.item_fraction * config.batch_size), items[1])
-        if by_item == 0:
-            return rng.choice(num_items, size=min(config.batch_size, num_items), replace=False)
-        picked = rng.choice(items[1], size=by_item, replace=False)
-        picked = members[first_member[picked] + (rng.random(by_item) * sizes[picked]).astype(np.int64)]
-        rest = rng.choice(num_items, size=min(config.batch_size - by_item, num_items), replace=False)
-        return np.concatenate([picked, rest])
+    draw_batch = _batch_sampler(items, num_items, config, rng)
 
     def refine():
         draws = config.target_samples if config.literal_refinement else 1

@@ -95,3 +95,18 @@ def test_config_rejects_unknown_losses_and_bad_fields():
         DistributionalConfig(sigma_init=0.0)
     with pytest.raises(ValueError, match="item_fraction"):
         DistributionalConfig(item_fraction=1.5)
+
+
+def test_item_fraction_draws_every_item_alike_however_many_members_it_has():
+    from drlhf_algos.reward.distributional import _batch_sampler
+
+    index = np.array([0, 0, 0, 0, 1, 2, 0, 2])  # item 0 has 5 segments, item 1 one, item 2 two
+    config = DistributionalConfig(batch_size=3, item_fraction=1.0)
+    draw = _batch_sampler((index, 3), index.size, config, np.random.default_rng(0))
+    batches = np.stack([draw() for _ in range(3000)])
+    assert all(sorted(index[b]) == [0, 1, 2] for b in batches)  # one member of each item per batch
+    counts = np.bincount(batches.reshape(-1), minlength=index.size)
+    np.testing.assert_allclose(counts[index == 0] / 3000, 1 / 5, atol=0.03)  # members uniformly within an item
+    segments = _batch_sampler((index, 3), index.size, DistributionalConfig(batch_size=3), np.random.default_rng(0))
+    share = np.mean([np.isin(segments(), np.flatnonzero(index == 0)).mean() for _ in range(3000)])
+    assert share == pytest.approx(5 / 8, abs=0.02)  # item_fraction 0: segments uniformly, item 0 by its size
