@@ -16,9 +16,9 @@ Choices where the paper is silent or would make the variance collapse:
   CRPS, with ``sigma_t = softplus(raw) + min_std``. ``"crps"`` and ``"nll"`` score the model's Gaussian segment return
   in closed form (:mod:`drlhf_algos.reward.scoring`); they start ``sigma_t`` at ``sigma_init`` (by default the
   median spread of the first refinement's draws, per step) and precondition its gradient
-  (:func:`~drlhf_algos.reward.scoring.precondition_spread`). With the energy score, sigma starts near 0.7 per step,
-  far above the posterior's spread, gets a gradient ~50x smaller than mu's and at a few hundred steps has learnt one
-  constant; the closed forms follow the evidence (``results/reward-sigma/``).
+  (:func:`~drlhf_algos.reward.scoring.precondition_spread`). With the energy score sigma starts far above the
+  posterior's spread, its gradient is small and noisy, and at a few hundred steps it has learnt one constant; the
+  closed forms follow the evidence (``results/reward-sigma/``). ``loss="energy"`` reproduces the earlier fits exactly.
 - **Perturb-and-MAP is a re-interpretation of Algorithm 1's refinement, not the algorithm as printed.** Printed,
   line 9 runs ``K`` deterministic Eq. 8 iterations from one model sample ``r^0``; Eq. 8 is a contraction towards the
   unique MAP (Theorem 4.1), so ``r^K`` forgets ``r^0`` and the fitted spread vanishes (measured on
@@ -107,8 +107,8 @@ class DistributionalConfig:
     """Shift each refined draw to sum 0 over the items (Theorem 4.1's normalisation)."""
     loss: str = "energy"
     """Eq. 9's scoring rule: "energy" (the paper's sampled energy score), "crps" or "nll" (closed form on the segment
-    return). The presets use "crps": its sigma follows the posterior's spread at 1 000 steps, the energy score's does
-    not (``results/reward-sigma/``)."""
+    return). The presets use "crps": at 2000 steps its sigma follows the posterior's spread, while the energy score's
+    stays near one constant (``results/reward-sigma/``)."""
     sigma_init: float | None = None
     """Per-step sigma at the start ("crps"/"nll"); None: the median std of the first refinement's draws per segment,
     divided by sqrt(sum_t gamma^(2t)) (the posterior's own spread)."""

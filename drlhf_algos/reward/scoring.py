@@ -13,8 +13,8 @@ posterior's spread. Both are averaged over draws and segments (a mean, so the lo
 the number of draws).
 
 :func:`precondition_spread` leaves ``s`` unchanged and divides the gradient of ``log s`` by ``s`` (detached): a score in
-return units has ``d/dm = O(1)`` but ``d/dlog s = O(s)``, so at the posterior's spreads (~0.1) the spread learns ~10x
-slower than the mean through the network they share; after it both gradients are dimensionless.
+return units has ``d/dm = O(1)`` but ``d/dlog s = O(s)``, so at spreads well below 1 the spread learns much slower
+than the mean through the network they share; after it both gradients are dimensionless.
 """
 
 from __future__ import annotations

@@ -96,6 +96,8 @@ def convergence_figure(curve: dict, out: Path) -> None:
     ):
         ax.axhline(line, color="grey", ls="--", lw=0.8)
         ax.set(xscale="log", xlabel="reward-model steps", title=title)
+        ax.minorticks_off()
+        ax.set_xticks([250, 500, 1000, 2000], ["250", "500", "1000", "2000"])
     axes[0].legend(fontsize=7)
     with atomic_path(out) as tmp:
         fig.savefig(tmp, format="png", dpi=110)
