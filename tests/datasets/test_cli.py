@@ -56,3 +56,20 @@ def test_bad_input_is_one_error_line(capsys):
     assert code == 1 and "dataset id must look like" in err
     code, _, err = run(capsys, "info", TINY)
     assert code == 1 and "not found locally" in err
+
+
+def test_plans_writes_each_policys_noise_free_path(capsys, tmp_path):
+    from pathlib import Path
+
+    from drlhf_algos.preferences.plans import load_plans
+
+    recipe = Path(__file__).resolve().parents[2] / "datasets/recipes/risky/gridworld/layout1-tiny-v1.json"
+    out = tmp_path / "plans.npz"
+    assert run(capsys, "plans", str(recipe), "--out", str(out))[0] == 0
+    plans = load_plans(out)
+    assert {v: len(p.actions) for v, p in plans.items()} == {"risky": 8, "risk_averse": 14}  # the map's shortest paths
+    assert plans["risky"].observations.shape == (8, 77)  # one-hot over the 7 x 11 cells, as from_minari flattens
+    with pytest.raises(ValueError, match="not a plans file"):
+        load_plans(tmp_path / "missing.npz")
+    code, _, err = run(capsys, "plans", str(tmp_path / "none.json"), "--out", str(out))
+    assert code == 1 and err.startswith("error: no recipe")
