@@ -113,10 +113,12 @@ def _diagnose(args) -> int:
     from drlhf_algos.reward.classes import policies_from_metadata
     from drlhf_algos.reward.diagnostics import diagnose, write_diagnostic
 
-    data, policies = from_npz(args.dataset) if args.dataset.endswith(".npz") else from_minari(args.dataset), None
-    if not args.dataset.endswith(".npz"):
+    if args.dataset.endswith(".npz"):
+        data, policies = from_npz(args.dataset), None
+    else:
         import minari
 
+        data = from_minari(args.dataset)
         policies = policies_from_metadata(minari.load_dataset(args.dataset).storage.metadata, data.episode_ids)
     plans = load_plans(args.plans) if args.plans else None
     model = _diagnosed_model(args, data)
