@@ -171,10 +171,20 @@ class CheckSetup:
     config: MethodConfig  # D-RLHF's config at the preset: its offline learner is the one the check trains
 
     @classmethod
-    def fit(cls, data: PreferenceData, seed: int, preset: str = "quick", switch_ratio: float = SWITCH_RATIO, *, plans):
-        """Fit D-RLHF's reward model at ``preset`` with ``seed`` and derive the rest from it; ``plans``: the
-        behaviour policies' noise-free paths (:func:`reference_paths`)."""
+    def fit(
+        cls,
+        data: PreferenceData,
+        seed: int,
+        preset: str = "quick",
+        switch_ratio: float = SWITCH_RATIO,
+        *,
+        plans,
+        reward=None,
+    ):
+        """Fit D-RLHF's reward model at ``preset`` (or the reward config ``reward``) with ``seed`` and derive the rest
+        from it; ``plans``: the behaviour policies' noise-free paths (:func:`reference_paths`)."""
         config = method_config("D-RLHF", preset)
+        config = config if reward is None else dataclasses.replace(config, reward=reward)
         offline = config.offline
         model = fit_reward_model(data, config.reward, seed=seed)
         expected = relabel(model, data).mean
@@ -223,11 +233,12 @@ def run_check(
     offline_changes: dict | None = None,
     *,
     plans,
+    reward=None,
 ) -> list[CheckRow]:
     """Fit D-RLHF's reward model (``preset``), then for each ratio train static-CVaR CODAC (D-RLHF's offline config,
     with ``offline_changes`` to its fields, e.g. ``{"layer_norm": True}``) on its normalised mean with the hand-set
     std and evaluate it ``episodes`` times on ``env_factory()``."""
-    setup = CheckSetup.fit(data, seed, preset, switch_ratio, plans=plans)
+    setup = CheckSetup.fit(data, seed, preset, switch_ratio, plans=plans, reward=reward)
     config = setup.config
     if offline_changes:
         config = dataclasses.replace(config, offline=dataclasses.replace(config.offline, **offline_changes))

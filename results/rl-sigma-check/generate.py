@@ -26,6 +26,7 @@ import torch
 from drlhf_algos._atomic import write_json_atomic, write_text_atomic
 from drlhf_algos.benchmark.dataset_env import dataset_env
 from drlhf_algos.benchmark.suite import ensure_dataset
+from drlhf_algos.methods.presets import DISTRIBUTIONAL
 from drlhf_algos.methods.sigma_check import RATIOS, CheckRow, CheckSetup, run_check
 from drlhf_algos.preferences import from_minari
 
@@ -59,6 +60,11 @@ def table(runs: dict[str, dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
+# D-RLHF's quick reward model as these results were made with it: the energy score at 300 steps (the preset now fits
+# the closed-form CRPS at 2000, results/reward-sigma/)
+REWARD = dataclasses.replace(DISTRIBUTIONAL["quick"], loss="energy", steps=300, learning_rate=1e-3, weight_decay=1e-4)
+
+
 def plans(dataset_id: str) -> dict:
     """The behaviour policies' noise-free paths (their plans) of a dataset's recipe."""
     from drlhf_algos.preferences.plans import Plan
@@ -73,7 +79,7 @@ def backfill(runs: dict[str, dict], data, dataset_id: str) -> None:
     for key, run in runs.items():
         if not key.startswith(f"{dataset_id}:") or all("policy_cvar_risky" in row for row in run["rows"]):
             continue
-        setup = CheckSetup.fit(data, run["seed"], plans=plans(dataset_id))
+        setup = CheckSetup.fit(data, run["seed"], plans=plans(dataset_id), reward=REWARD)
         for row in run["rows"]:
             fresh = setup.prediction(row["ratio"])
             if abs(fresh["sigma_safe"] - row["sigma_safe"]) > 1e-6 * abs(row["sigma_safe"]):
@@ -104,7 +110,9 @@ def main() -> None:
             if key in runs:
                 continue
             clock = time.perf_counter()
-            rows = run_check(data, dataset_env(dataset_id), seed, ratios=args.ratios, plans=plans(dataset_id))
+            rows = run_check(
+                data, dataset_env(dataset_id), seed, ratios=args.ratios, plans=plans(dataset_id), reward=REWARD
+            )
             runs[key] = {
                 "layout": f"v1-{layout}",
                 "seed": seed,
