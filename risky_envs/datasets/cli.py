@@ -106,6 +106,16 @@ def _checked_entry(dataset_id: str, pinned: dict | None, force: bool) -> dict:
     return entry
 
 
+def _plans(args) -> int:
+    from risky_envs.datasets.plans import noise_free_paths, write_plans
+    from risky_envs.datasets.recipe import load_recipe
+
+    paths = noise_free_paths(load_recipe(args.dataset_id))
+    out = write_plans(paths, args.out)
+    print(f"wrote {out}: " + ", ".join(f"{v} {len(p['actions'])} steps" for v, p in paths.items()))
+    return 0
+
+
 def _checksum(args) -> int:
     from risky_envs.datasets import manifest
     from risky_envs.datasets.downloader import pinned_manifest_path
@@ -182,6 +192,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     export.add_argument("--out", default=".", help="output folder (default: .)")
     export.add_argument("--verify", action="store_true", help=_VERIFY_HELP)
     export.set_defaults(func=_guarded(_export))
+
+    plans = verbs.add_parser("plans", help="each behaviour policy's noise-free path (its plan), as a .npz")
+    plans.add_argument("dataset_id", metavar="ID", help="dataset id or recipe .json path")
+    plans.add_argument("--out", required=True, help="output .npz (drlhf diagnose --plans reads it)")
+    plans.set_defaults(func=_guarded(_plans))
 
     checksum = verbs.add_parser(
         "checksum", help="print installed datasets' checksums and compare them with the pins; --manifest pins them"
