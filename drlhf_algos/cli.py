@@ -257,6 +257,12 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="RUNS_JSON",
         help="instead: the exact path of each cell of a sigma check's runs.json, means from RESULTS_DIR's D-RLHF runs",
     )
+    paths.add_argument(
+        "--plans",
+        nargs="+",
+        metavar="ID=NPZ",
+        help="with --sigma-check: each dataset's noise-free behaviour paths (`risky-envs datasets plans ID --out NPZ`)",
+    )
     paths.set_defaults(func=_objective_paths)
     for command in sub.choices.values():  # `drlhf bench ... --debug` as well as `drlhf --debug bench ...`
         command.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help=DEBUG_HELP)

@@ -146,13 +146,15 @@ def format_csv(rows: list[dict]) -> str:
     return out.getvalue()
 
 
-def sigma_check_rows(runs_json: str, results_dir: str) -> list[dict]:
+def sigma_check_rows(runs_json: str, results_dir: str, plans: dict) -> list[dict]:
     """The exact reference for the hand-set-sigma check (:mod:`drlhf_algos.methods.sigma_check`) of ``runs_json``.
 
     Its learner trains static CVaR on D-RLHF's normalised mean with std ``sigma_safe`` (``ratio * sigma_safe`` on
     risky transitions). The mean is taken from the reward map of the D-RLHF run with the same dataset and seed in
     ``results_dir`` (one model: same reward config and seed), so each row also gives the ``sigma_safe`` that mean
-    implies (``sigma_for_switch``), to show how close the map's mean is to the one the check used.
+    implies (``sigma_for_switch``), to show how close the map's mean is to the one the check used. ``plans`` maps a
+    dataset id to its behaviour policies' noise-free paths (:func:`~drlhf_algos.preferences.plans.load_plans`), which
+    locate the check's reference paths.
     """
     from drlhf_algos.methods.sigma_check import path_weights, reference_paths, sigma_for_switch
 
@@ -164,11 +166,15 @@ def sigma_check_rows(runs_json: str, results_dir: str) -> list[dict]:
         record = records.get((dataset_id, int(seed)))
         if record is None:
             raise ResultsError(f"{runs_json}: {name} has no D-RLHF run of that dataset and seed in {results_dir}")
+        if dataset_id not in plans:
+            raise ResultsError(f"{runs_json}: {name} needs --plans {dataset_id}=PLANS.npz (risky-envs datasets plans)")
         config = record.config
         data, dataset = data_cache.setdefault(dataset_id, _dataset(dataset_id))
         mean, _, _ = run_rewards(record, config, data)
         offline, risky = types.SimpleNamespace(**config["offline"]), data.privileged.costs > 0
-        weights = {k: path_weights(mean, risky, v, offline.gamma) for k, v in reference_paths(data).items()}
+        weights = {
+            k: path_weights(mean, risky, v, offline.gamma) for k, v in reference_paths(data, plans[dataset_id]).items()
+        }
         implied = sigma_for_switch(weights["risky"], weights["safe"], offline.cvar_alpha)
         for row in run["rows"]:
             std = np.where(risky, row["ratio"] * row["sigma_safe"], row["sigma_safe"])
@@ -185,6 +191,19 @@ def sigma_check_rows(runs_json: str, results_dir: str) -> list[dict]:
                 }
             )
     return rows
+
+
+def _plans(pairs: list[str] | None) -> dict:
+    """``ID=FILE.npz`` pairs of ``--plans`` read as {dataset id: plans}."""
+    from drlhf_algos.preferences.plans import load_plans
+
+    out = {}
+    for pair in pairs or []:
+        dataset_id, sep, path = pair.partition("=")
+        if not sep or not dataset_id or not path:
+            raise ValueError(f"--plans expects DATASET_ID=PLANS.npz, got {pair!r}")
+        out[dataset_id] = load_plans(path)
+    return out
 
 
 class _FromThreshold:
@@ -261,7 +280,7 @@ def run_objective_paths(args) -> int:
     ``--sigma-check RUNS_JSON``, the sigma check's table instead (``sigma_check.md``), means from the first folder."""
     try:
         if args.sigma_check:
-            markdown = format_sigma_check(sigma_check_rows(args.sigma_check, args.results[0]))
+            markdown = format_sigma_check(sigma_check_rows(args.sigma_check, args.results[0], _plans(args.plans)))
             if args.out:
                 write_text_atomic(Path(args.out) / "sigma_check.md", markdown)
             print(markdown, end="")

@@ -27,6 +27,13 @@ def minari_root(tmp_path_factory):
     return root
 
 
+def _plans():
+    from drlhf_algos.preferences.plans import Plan
+    from risky_envs.datasets import load_recipe, noise_free_paths
+
+    return {v: Plan(p["observations"], p["actions"]) for v, p in noise_free_paths(load_recipe(DATASET)).items()}
+
+
 def _episode_path(data, indices, n_cols):
     """The [x, y] path of the flat transitions ``indices``: their observations, then the last next observation."""
     labels = state_labels(data.observations[indices]).tolist() + [int(data.next_observations()[indices[-1]].argmax())]
@@ -52,7 +59,7 @@ def test_an_oracle_run_follows_on_the_short_path_only(minari_root, tmp_path, mon
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(minari_root))
     data = from_minari(DATASET)
     geometry = gym.make("risky_envs:RiskyGridworld-v0", layout=1).unwrapped.task_geometry()
-    paths = {k: _episode_path(data, v, geometry["n_cols"]) for k, v in reference_paths(data).items()}
+    paths = {k: _episode_path(data, v, geometry["n_cols"]) for k, v in reference_paths(data, _plans()).items()}
     assert len(paths["risky"]) == 9 and len(paths["safe"]) == 13
     oracle = {"reward": None, "offline": {"gamma": 0.99, "class": "CQLConfig"}, "sample_rewards": False}
     extra = {"geometry": geometry, "trajectories": [paths["risky"], paths["safe"]]}
@@ -94,7 +101,7 @@ def test_sigma_check_cells_get_the_exact_path_from_the_d_rlhf_runs_reward_map(mi
     extra = {"geometry": geometry, "reward_map": reward_map, "reward_normalisation": normaliser.record()}
     _write(tmp_path / "results", "D-RLHF", 0, config, extra)
     risky = data.privileged.costs > 0
-    weights = {k: path_weights(normaliser(mean), risky, v, 0.99) for k, v in reference_paths(data).items()}
+    weights = {k: path_weights(normaliser(mean), risky, v, 0.99) for k, v in reference_paths(data, _plans()).items()}
     sigma = sigma_for_switch(weights["risky"], weights["safe"], 0.1)
     rows = []
     for ratio in (0.0, 4.0):
@@ -102,7 +109,7 @@ def test_sigma_check_cells_get_the_exact_path_from_the_d_rlhf_runs_reward_map(mi
         rows.append({"ratio": ratio, "sigma_safe": sigma, "safe_path": 0.0, **cvar})
     runs = tmp_path / "runs.json"
     runs.write_text(json.dumps({f"{DATASET}:0": {"layout": "v0-1", "seed": 0, "rows": rows}}))
-    found = sigma_check_rows(str(runs), str(tmp_path / "results"))
+    found = sigma_check_rows(str(runs), str(tmp_path / "results"), {DATASET: _plans()})
     assert [(r["closed_form"], r["exact"], r["observed"]) for r in found] == [("risky",) * 3, ("safe", "safe", "risky")]
     assert found[0]["sigma_safe_of_map"] == pytest.approx(sigma)
     assert "takes the exact reference's path in 1 of 2 cells" in format_sigma_check(found)
