@@ -1,4 +1,4 @@
-"""``risky-envs datasets ...``: list, build, download, info, export, checksum.
+"""``risky-envs datasets ...``: list, derive, build, download, info, export, checksum.
 
 Registered on the main parser by :func:`add_parser`; imports nothing heavy until a verb runs.
 """
@@ -21,9 +21,23 @@ def _list(args) -> int:
 
     pinned = manifest.read_manifest(pinned_manifest_path())["datasets"]
     root = install.datasets_root()
-    for dataset_id in list_recipes():
+    published = list_recipes()
+    for dataset_id in published:
         state = "installed" if install.is_installed(dataset_id, root) else "-"
         print(f"{dataset_id:<44}{state:<11}{'pinned' if dataset_id in pinned else 'unpinned'}")
+    for dataset_id in sorted(set(install.installed_ids(root)) - set(published)):
+        print(f"{dataset_id:<44}{'installed':<11}user (no published recipe)")
+    return 0
+
+
+def _derive(args) -> int:
+    from risky_envs.datasets.derive import derive_recipe, write_recipe
+
+    if not args.out.endswith(".json"):
+        raise ValueError(f"--out {args.out}: expected a file name ending in .json (what `datasets build` reads)")
+    recipe = derive_recipe(args.published_id, args.id, args.set or [])
+    write_recipe(recipe, args.out)
+    print(f"wrote {args.out}: {recipe.dataset_id}; build it with `risky-envs datasets build {args.out}`")
     return 0
 
 
@@ -147,12 +161,37 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     """Add the ``datasets`` group and its verbs to the main parser's subcommands."""
     group = sub.add_parser("datasets", help="build, download, inspect and export preference datasets")
     verbs = group.add_subparsers(dest="verb", required=True)
-    verbs.add_parser("list", help="recipes, and whether each is installed and pinned").set_defaults(
-        func=_guarded(_list)
-    )
+    verbs.add_parser(
+        "list", help="published recipes (installed? pinned?), then installed datasets of user recipes"
+    ).set_defaults(func=_guarded(_list))
 
-    build = verbs.add_parser("build", help="build datasets from their recipes (no-op if installed)")
-    build.add_argument("dataset_ids", nargs="+", metavar="ID")
+    derive = verbs.add_parser(
+        "derive",
+        help="write a recipe derived from a published one, e.g. --set env_kwargs.random_action_prob=0.3",
+        description="Write a recipe derived from a published one; build it with `datasets build FILE.json`.",
+    )
+    derive.add_argument("published_id", metavar="PUBLISHED_ID", help="the published dataset id to start from")
+    derive.add_argument("--id", required=True, metavar="NAMESPACE/NAME-vN", help="the new dataset's id")
+    derive.add_argument(
+        "--set",
+        action="extend",
+        nargs="+",
+        metavar="FIELD=VALUE",
+        help="a dotted recipe field and its new value (JSON or a bare string), e.g. num_queries=500, seed=7, "
+        "annotators.0.oracle.params.p_risky=0.55; several after one --set, or --set again",
+    )
+    derive.add_argument("--out", required=True, metavar="FILE.json", help="where to write the recipe")
+    derive.set_defaults(func=_guarded(_derive))
+
+    build = verbs.add_parser(
+        "build", help="build datasets from their recipes: published ids or recipe files (no-op if installed)"
+    )
+    build.add_argument(
+        "dataset_ids",
+        nargs="+",
+        metavar="ID_OR_FILE.json",
+        help="a published dataset id, or a recipe file (a path ending in .json, e.g. written by `datasets derive`)",
+    )
     build.add_argument("--quiet", action="store_true", help="no progress bars")
     build.set_defaults(func=_guarded(_build))
 

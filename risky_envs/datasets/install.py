@@ -55,6 +55,17 @@ def is_installed(dataset_id: str, root: Path | None = None) -> bool:
     return (dataset_dir(dataset_id, root) / "data" / "metadata.json").is_file()
 
 
+def installed_ids(root: Path | None = None) -> list[str]:
+    """Ids of the datasets installed under the root (dot folders, i.e. staging and locks, left out), sorted."""
+    root = root or datasets_root()
+    ids = []
+    for meta in root.rglob("data/metadata.json"):
+        rel = meta.parent.parent.relative_to(root).as_posix()
+        if not any(part.startswith(".") for part in rel.split("/")) and DATASET_ID_PATTERN.match(rel):
+            ids.append(rel)
+    return sorted(ids)
+
+
 def _slug(dataset_id: str) -> str:
     return check_dataset_id(dataset_id).replace("/", "__")
 

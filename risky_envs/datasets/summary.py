@@ -8,6 +8,7 @@ import json
 import numpy as np
 
 from risky_envs.datasets.reader import load_preference_dataset
+from risky_envs.datasets.recipe import list_recipes
 
 
 def summarize(dataset_id: str, verify: bool = False) -> dict:
@@ -28,6 +29,8 @@ def summarize(dataset_id: str, verify: bool = False) -> dict:
     return {
         "dataset_id": dataset_id,
         "env_id": metadata.get("env_id"),
+        "published": dataset_id in list_recipes(),
+        "description": json.loads(metadata.get("recipe", "{}")).get("description", ""),
         "episodes": int(data.dataset.total_episodes),
         "steps": int(data.dataset.total_steps),
         "queries": int(data.table.num_queries),
@@ -77,7 +80,8 @@ def _references_line(ref: dict) -> str:
 def format_summary(s: dict) -> str:
     lab = s["labels"]
     lines = [
-        f"{s['dataset_id']}  (env {s['env_id']})",
+        f"{s['dataset_id']}  (env {s['env_id']}; {'published' if s['published'] else 'user'} recipe)",
+        *([s["description"]] if s["description"] else []),
         f"episodes {s['episodes']}  steps {s['steps']}  queries {s['queries']}  skipped {s['skipped']}",
         f"labels: first preferred {lab['first_preferred']:.3f}  tie {lab['tie']:.3f}  "
         f"second preferred {lab['second_preferred']:.3f}  mean {lab['mean']:.3f}",
