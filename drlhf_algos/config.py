@@ -19,11 +19,24 @@ import typing
 from collections.abc import Iterable, Mapping
 from typing import Any
 
-__all__ = ["PRESETS", "added_field", "apply_overrides", "from_plain", "leaf_paths", "parse_overrides", "to_plain"]
+__all__ = [
+    "PRESETS",
+    "PRESET_EPISODES",
+    "added_field",
+    "apply_overrides",
+    "from_plain",
+    "leaf_paths",
+    "parse_overrides",
+    "to_plain",
+]
 
 PRESETS = ("quick", "paper", "micro")
 """Budget presets: ``quick`` (a 2-core CPU, minutes per run), ``paper`` (Appendix B), ``micro`` (tests). Every
 preset table (:mod:`drlhf_algos.methods.presets`) and the CLI's ``--preset`` choices read this tuple."""
+
+PRESET_EPISODES = {"quick": 100, "paper": 100, "micro": 4}
+"""Evaluation episodes after training, per preset: the paper methods' ``EvaluationBudget.episodes`` and the
+default of a plug-in's ``RunContext.evaluate`` (``RunContext.eval_episodes``)."""
 
 
 _ADDED = "added_after_runs_were_keyed"

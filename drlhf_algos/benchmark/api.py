@@ -16,7 +16,7 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any, Protocol
 
-from drlhf_algos.config import PRESETS, from_plain, to_plain
+from drlhf_algos.config import PRESET_EPISODES, PRESETS, from_plain, to_plain
 from drlhf_algos.evaluation import EvaluationResult, StepHook, evaluate
 
 RESULT_FILE = "result.json"
@@ -118,6 +118,9 @@ class RunContext:
     env_factory: Callable[[], Any] | None = None
     """Builds the evaluation env exactly as the dataset was recorded: the env id and kwargs of its metadata,
     observations flattened as :func:`drlhf_algos.preferences.from_minari` flattens them (``Discrete`` one-hot)."""
+    eval_episodes: int = PRESET_EPISODES["quick"]
+    """Evaluation episodes of the run's preset (:data:`~drlhf_algos.config.PRESET_EPISODES`: 100, micro 4), the
+    default of :meth:`evaluate`, so a method evaluates on the budget its preset gives the paper's methods."""
 
     def make_env(self):
         """A new evaluation env (the caller closes it)."""
@@ -126,11 +129,13 @@ class RunContext:
         return self.env_factory()
 
     def evaluate(
-        self, policy, n_episodes: int = 100, seed: int | None = None, on_step: StepHook | None = None
+        self, policy, n_episodes: int | None = None, seed: int | None = None, on_step: StepHook | None = None
     ) -> EvaluationResult:
-        """:func:`drlhf_algos.evaluate` on this run's evaluation env (seed: the spec's by default)."""
+        """:func:`drlhf_algos.evaluate` on this run's evaluation env (episodes: :attr:`eval_episodes`, seed: the
+        spec's, by default)."""
         if self.env_factory is None:
             raise RuntimeError("this run has no evaluation env: its dataset records no env")
+        n_episodes = self.eval_episodes if n_episodes is None else n_episodes
         seed = self.seed if seed is None else seed
         return evaluate(policy, self.env_factory, n_episodes=n_episodes, seed=seed, on_step=on_step)
 

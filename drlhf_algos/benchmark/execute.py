@@ -19,7 +19,7 @@ from pathlib import Path
 from drlhf_algos._atomic import write_json_atomic
 from drlhf_algos.benchmark.api import RESULT_FILE, RunContext, RunExtras, RunOutcome, RunSpec
 from drlhf_algos.benchmark.registry import resolve_method
-from drlhf_algos.config import apply_overrides, to_plain
+from drlhf_algos.config import PRESET_EPISODES, apply_overrides, to_plain
 from drlhf_algos.preferences.integrity import dataset_digest
 
 RESULT_FORMAT = 2
@@ -143,6 +143,7 @@ def execute(spec: RunSpec | dict, results_dir: str | os.PathLike, progress: bool
         cache_dir=Path(results_dir) / CACHE_DIR,
         config=config,
         env_factory=_env_factory(spec),
+        eval_episodes=PRESET_EPISODES[spec.preset],
     )
     try:
         outcome = method.run(spec, context)

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 
-from drlhf_algos.config import PRESETS
+from drlhf_algos.config import PRESET_EPISODES, PRESETS
 from drlhf_algos.offline import CODACConfig, CQLConfig, TrainConfig
 from drlhf_algos.pipeline import EvaluationBudget, MethodConfig
 from drlhf_algos.reward import (
@@ -69,9 +69,9 @@ TRAIN = {
     "micro": TrainConfig(n_updates=40, batch_size=32, checkpoint_every=20),
 }
 EVALUATION = {
-    "paper": EvaluationBudget(),
-    "quick": EvaluationBudget(episodes=100, curve_points=4, curve_episodes=10, trajectories=10),
-    "micro": EvaluationBudget(episodes=4, curve_points=2, curve_episodes=2, trajectories=2),
+    "paper": EvaluationBudget(episodes=PRESET_EPISODES["paper"]),
+    "quick": EvaluationBudget(episodes=PRESET_EPISODES["quick"], curve_points=4, curve_episodes=10, trajectories=10),
+    "micro": EvaluationBudget(episodes=PRESET_EPISODES["micro"], curve_points=2, curve_episodes=2, trajectories=2),
 }
 
 
