@@ -1,0 +1,98 @@
+"""IQL's and CPL's losses against closed forms that a change of reduction (mean / sum), of which weight multiplies
+which term, or of what is detached would break (references: ikostrikov/implicit_q_learning, jhejna/cpl)."""
+
+from __future__ import annotations
+
+import math
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+import torch
+from field_baselines.cpl import CPLConfig, biased_bce, cpl_loss, pair_segments, segment_scores
+from field_baselines.iql import IQL, IQLConfig, actor_loss, advantage_weights, critic_loss, expectile_loss
+
+
+def softplus(x: float) -> float:
+    return math.log1p(math.exp(x))
+
+
+def test_expectile_weights_tau_where_q_exceeds_v_and_averages():
+    diff = torch.tensor([1.0, -2.0])  # q - v
+    assert float(expectile_loss(diff, 0.7)) == pytest.approx((0.7 * 1 + 0.3 * 4) / 2)  # not the sum 1.9, not 1.55
+    assert float(expectile_loss(diff, 0.5)) == pytest.approx(0.5 * (1 + 4) / 2)  # tau 0.5: half the MSE
+
+
+def test_critic_loss_sums_the_two_critics_and_averages_the_batch():
+    q1, q2, y = torch.tensor([1.0, 2.0]), torch.tensor([0.0, 1.0]), torch.tensor([0.0, 0.0])
+    assert float(critic_loss(q1, q2, y)) == pytest.approx(((1 + 0) + (4 + 1)) / 2)
+
+
+def test_advantage_weights_are_exp_beta_adv_clipped_at_100_and_detached():
+    q = torch.tensor([0.0, 1.0, 10.0], requires_grad=True)
+    v = torch.zeros(3, requires_grad=True)
+    w = advantage_weights(q, v, temperature=3.0)
+    assert w.tolist() == pytest.approx([1.0, math.exp(3.0), 100.0])
+    assert not w.requires_grad
+    log_probs = torch.tensor([-1.0, -2.0, -0.5], requires_grad=True)
+    loss = actor_loss(log_probs, w)
+    assert float(loss.detach()) == pytest.approx(-(1 * -1 + math.exp(3) * -2 + 100 * -0.5) / 3)
+    loss.backward()
+    assert log_probs.grad.tolist() == pytest.approx((-w / 3).tolist())
+
+
+def test_one_update_moves_the_critics_and_the_target_by_target_tau_of_them():
+    torch.manual_seed(0)
+    learner = IQL(2, IQLConfig(hidden=(8,), lr=1e-2), num_actions=2)
+    obs, actions = torch.randn(16, 2), torch.randint(0, 2, (16,))
+    target_before = [p.clone() for p in learner.target.parameters()]
+    critics_before = [p.clone() for p in learner.critics.parameters()]
+    learner.update(obs, actions, torch.ones(16), obs, torch.zeros(16))
+    pairs = zip(target_before, critics_before, learner.target.parameters(), learner.critics.parameters(), strict=True)
+    for tb, cb, tp, cp in pairs:
+        assert torch.allclose(tp, 0.995 * tb + 0.005 * cp, atol=1e-6)
+        assert not torch.allclose(cp, cb)
+
+
+def test_cpl_score_is_alpha_times_the_masked_sum_of_log_probs():
+    lp = torch.tensor([[-1.0, -2.0, -3.0]])
+    mask = torch.tensor([[1.0, 1.0, 0.0]])
+    assert float(segment_scores(lp, mask, alpha=0.1)) == pytest.approx(-0.3)  # a sum (a mean would be -0.15)
+
+
+def test_cpl_biased_bce_puts_the_bias_on_the_dispreferred_score():
+    s1, s2 = torch.tensor([2.0, 2.0]), torch.tensor([-1.0, -1.0])
+    label = torch.tensor([1.0, 0.0])  # first pair: segment 1 preferred; second: segment 2
+    expected = (softplus(-(2.0 - 0.5 * -1.0)) + softplus(-(-1.0 - 0.5 * 2.0))) / 2
+    assert float(biased_bce(s1, s2, label, bias=0.5)) == pytest.approx(expected)
+    plain = (softplus(-3.0) + softplus(3.0)) / 2  # bias 1: the Bradley-Terry cross-entropy on s1 - s2
+    assert float(biased_bce(s1, s2, label, bias=1.0)) == pytest.approx(plain)
+
+
+def test_cpl_loss_adds_bc_coeff_times_the_mean_step_nll():
+    lp = torch.tensor([[[-1.0, -2.0], [-3.0, -4.0]]])  # (B=1, 2, T=2)
+    mask = torch.tensor([[[1.0, 1.0], [1.0, 0.0]]])
+    config = CPLConfig(alpha=0.5, contrastive_bias=0.75, bc_coeff=2.0)
+    out = cpl_loss(lp, mask, torch.tensor([1.0]), config)
+    s1, s2 = 0.5 * -3.0, 0.5 * -3.0
+    assert float(out["cpl_loss"]) == pytest.approx(softplus(-(s1 - 0.75 * s2)))
+    assert float(out["bc_loss"]) == pytest.approx((1 + 2 + 3) / 3)  # mean over the three valid steps
+    assert float(out["loss"]) == pytest.approx(float(out["cpl_loss"]) + 2.0 * 2.0)
+
+
+def test_pair_segments_mask_the_steps_past_an_episode_end():
+    data = SimpleNamespace(
+        segment_length=3,
+        pair_starts=np.array([[0, 1]]),
+        pair_episodes=np.array([[0, 1]]),
+        episode_lengths=np.array([2, 4]),
+        episode_offsets=np.array([0, 2]),
+        observations=np.arange(6, dtype=np.float32)[:, None],
+        actions=np.arange(6),
+        num_actions=6,
+        labels=np.array([1.0]),
+    )
+    seg = pair_segments(data)
+    assert seg["mask"].tolist() == [[[1, 1, 0], [1, 1, 1]]]
+    assert seg["actions"][0, 1].tolist() == [3, 4, 5] and seg["actions"][0, 0, :2].tolist() == [0, 1]
+    assert seg["obs"].shape == (1, 2, 3, 1)

@@ -1,0 +1,88 @@
+"""The plug-in as a third party ships it: its own distribution naming its methods under the
+``drlhf_algos.methods`` group, and both methods run through ``drlhf bench`` on the public contract."""
+
+from __future__ import annotations
+
+import importlib
+import json
+from pathlib import Path
+
+from drlhf_algos.cli import main
+from drlhf_algos.config import PRESET_EPISODES
+
+PLUGIN = Path(__file__).resolve().parents[2] / "plugins" / "field-baselines"
+TINY = "risky/gridworld/layout1-tiny-v1"
+FACTORIES = {
+    "IQL-MR": "field_baselines:make_iql_mr",
+    "IQL-PT": "field_baselines:make_iql_pt",
+    "CPL": "field_baselines:make_cpl",
+}
+
+
+def test_its_pyproject_registers_both_methods():
+    from setuptools.config.pyprojecttoml import read_configuration
+
+    config = read_configuration(PLUGIN / "pyproject.toml")  # setuptools' schema check
+    assert config["project"]["name"] == "risky-rlhf-field-baselines" and config["project"]["version"]
+    assert config["project"]["entry-points"]["drlhf_algos.methods"] == FACTORIES
+    for path in FACTORIES.values():
+        module, factory = path.split(":")
+        method = getattr(importlib.import_module(module), factory)()
+        assert callable(method.run) and method.config("micro") != method.config("quick")
+
+
+def test_the_plugin_imports_only_the_public_api_of_drlhf_algos():
+    """No private module (a leading underscore) and no harness internals: the contract and the library's API."""
+    allowed = ("drlhf_algos", "drlhf_algos.benchmark", "drlhf_algos.methods", "drlhf_algos.offline")
+    allowed += ("drlhf_algos.reward",)
+    for source in (PLUGIN / "field_baselines").glob("*.py"):
+        for line in source.read_text().splitlines():
+            if line.startswith(("from drlhf_algos", "import drlhf_algos")):
+                assert line.split()[1] in allowed, f"{source.name}: {line}"
+
+
+def test_both_run_through_drlhf_bench_at_the_micro_preset(tmp_path, monkeypatch, capsys):
+    from risky_envs.datasets.builder import build
+
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "minari"))
+    build(TINY)
+    runs = tmp_path / "runs"
+    argv = ["bench", "--envs", "RiskyGridworld-v1", "--dataset", TINY, "--methods", *FACTORIES.values()]
+    assert main([*argv, "--preset", "micro", "--results", str(runs), "--quiet"]) == 0
+    assert "field_baselines:make_cpl" in capsys.readouterr().out
+    results = {r["spec"]["method"]: r for r in map(json.loads, map(Path.read_text, runs.glob("*/result.json")))}
+    assert set(results) == set(FACTORIES.values())
+    for result in results.values():
+        assert len(result["episode_rewards"]) == PRESET_EPISODES["micro"]
+    iql, cpl = results[FACTORIES["IQL-MR"]], results[FACTORIES["CPL"]]
+    assert results[FACTORIES["IQL-PT"]]["spec"]["config"]["reward"]["network"]["class"] == "TransformerConfig"
+    assert results[FACTORIES["IQL-PT"]]["spec"]["config"]["iql"] == iql["spec"]["config"]["iql"]
+    assert iql["spec"]["config"]["iql"] == {
+        "class": "IQLConfig",
+        "expectile": 0.7,
+        "temperature": 3.0,
+        "discount": 0.99,
+        "target_tau": 0.005,
+        "lr": 3e-4,
+        "hidden": [32, 32],
+        "n_updates": 40,
+        "batch_size": 32,
+    }
+    assert iql["spec"]["config"]["reward"]["network"] == {"class": "MLPConfig", "hidden_dim": 256, "num_layers": 3}
+    assert iql["extra"]["reward_normalisation"]["mode"] == "cost"
+    assert 0.0 <= cpl["extra"]["heldout_accuracy"] <= 1.0 and cpl["spec"]["config"]["contrastive_bias"] == 0.75
+
+
+def test_overrides_reach_the_resolved_config(tmp_path, monkeypatch, capsys):
+    from risky_envs.datasets.builder import build
+
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "minari"))
+    build(TINY)
+    argv = ["bench", "--envs", "RiskyGridworld-v1", "--dataset", TINY, "--methods", FACTORIES["CPL"]]
+    argv += ["--preset", "micro", "--results", str(tmp_path / "runs"), "--quiet"]
+    assert main([*argv, "--override", "contrastive_bias=0.5"]) == 0
+    (result,) = map(json.loads, map(Path.read_text, (tmp_path / "runs").glob("*/result.json")))
+    assert result["spec"]["config"]["contrastive_bias"] == 0.5
+    capsys.readouterr()
+    assert main([*argv, "--override", "contrastive_bias=1.5"]) != 0
+    assert "contrastive_bias must be in (0, 1], got 1.5" in capsys.readouterr().err
