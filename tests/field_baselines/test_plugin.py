@@ -86,3 +86,21 @@ def test_overrides_reach_the_resolved_config(tmp_path, monkeypatch, capsys):
     capsys.readouterr()
     assert main([*argv, "--override", "contrastive_bias=1.5"]) != 0
     assert "contrastive_bias must be in (0, 1], got 1.5" in capsys.readouterr().err
+
+
+def test_drlhf_algos_names_none_of_them():
+    """The harness finds them through the entry points only: no module of drlhf_algos special-cases them."""
+    package = Path(__file__).resolve().parents[2] / "drlhf_algos"
+    for source in package.rglob("*.py"):
+        text = source.read_text()
+        assert "field_baselines" not in text and not any(f'"{name}"' in text for name in FACTORIES), source
+
+
+def test_the_readme_bench_line_names_only_methods_that_exist():
+    from drlhf_algos.benchmark.registry import REGISTRY
+
+    readme = (PLUGIN.parents[1] / "README.md").read_text()
+    (line,) = [line for line in readme.splitlines() if line.startswith("drlhf bench --methods IQL-MR")]
+    names = line.split("--methods", 1)[1].split()
+    assert names == ["IQL-MR", "IQL-PT", "CPL", "D-RLHF", "RLHF"]
+    assert set(names) <= set(REGISTRY) | set(FACTORIES)
