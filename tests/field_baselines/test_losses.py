@@ -96,3 +96,18 @@ def test_pair_segments_mask_the_steps_past_an_episode_end():
     assert seg["mask"].tolist() == [[[1, 1, 0], [1, 1, 1]]]
     assert seg["actions"][0, 1].tolist() == [3, 4, 5] and seg["actions"][0, 0, :2].tolist() == [0, 1]
     assert seg["obs"].shape == (1, 2, 3, 1)
+
+
+def test_accuracy_counts_strict_labels_only_and_is_none_without_them():
+    from field_baselines.cpl import preference_accuracy
+    from field_baselines.policy import Policy
+
+    policy = Policy(1, (4,), num_actions=2)
+    torch.nn.init.zeros_(policy.net[-1].weight)
+    with torch.no_grad():
+        policy.net[-1].bias.copy_(torch.tensor([2.0, 0.0]))  # action 0 is the likelier one everywhere
+    actions = torch.tensor([[[0, 0], [1, 1]], [[1, 1], [0, 0]], [[0, 1], [1, 0]]])  # (3 pairs, 2, T=2)
+    segments = {"obs": torch.zeros(3, 2, 2, 1), "actions": actions, "mask": torch.ones(3, 2, 2)}
+    accuracy = preference_accuracy(policy, {**segments, "label": torch.tensor([1.0, 1.0, 0.5])}, alpha=0.1)
+    assert accuracy == 0.5  # the tie is left out; pair 0 ranked right, pair 1 wrong
+    assert preference_accuracy(policy, {**segments, "label": torch.full((3,), 0.5)}, alpha=0.1) is None

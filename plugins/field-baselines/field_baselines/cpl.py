@@ -76,11 +76,12 @@ def cpl_loss(log_probs: torch.Tensor, mask: torch.Tensor, label: torch.Tensor, c
     return {"loss": contrastive + config.bc_coeff * bc, "cpl_loss": contrastive, "bc_loss": bc}
 
 
-def preference_accuracy(policy: Policy, segments: dict, alpha: float) -> float:
-    """Share of the pairs with a strict label whose higher-scoring segment is the preferred one."""
+def preference_accuracy(policy: Policy, segments: dict, alpha: float) -> float | None:
+    """Share of the pairs with a strict label whose higher-scoring segment is the preferred one (None: no such
+    pair)."""
     strict = segments["label"] != 0.5
     if not strict.any():
-        return float("nan")
+        return None
     with torch.no_grad():
         lp = policy.log_prob(segments["obs"][strict], segments["actions"][strict])
         scores = segment_scores(lp, segments["mask"][strict], alpha)
