@@ -111,3 +111,30 @@ def test_accuracy_counts_strict_labels_only_and_is_none_without_them():
     accuracy = preference_accuracy(policy, {**segments, "label": torch.tensor([1.0, 1.0, 0.5])}, alpha=0.1)
     assert accuracy == 0.5  # the tie is left out; pair 0 ranked right, pair 1 wrong
     assert preference_accuracy(policy, {**segments, "label": torch.full((3,), 0.5)}, alpha=0.1) is None
+
+
+def test_update_order_and_inputs_are_the_references():
+    """Value on the *target* critic, actor weights from the target critic and the *new* value, critics regressed on
+    ``r + gamma (1 - done) V_new(s')``: each returned loss is recomputed here from those inputs."""
+    torch.manual_seed(0)
+    learner = IQL(3, IQLConfig(hidden=(8,), lr=1e-2), num_actions=2)
+    for critic in learner.critics:
+        torch.nn.init.zeros_(critic.net[-1].weight)
+        torch.nn.init.zeros_(critic.net[-1].bias)
+    for target in learner.target:
+        torch.nn.init.zeros_(target.net[-1].weight)
+        torch.nn.init.constant_(target.net[-1].bias, 5.0)  # target Q = 5, online Q = 0 everywhere
+    obs, next_obs = torch.randn(8, 3), torch.randn(8, 3)
+    actions, rewards = torch.randint(0, 2, (8,)), torch.rand(8)
+    done = torch.tensor([0.0, 1.0] * 4)
+    with torch.no_grad():
+        v_before = learner.value(obs)[:, 0]
+        log_probs = learner.policy.log_prob(obs, actions)
+    losses = learner.update(obs, actions, rewards, next_obs, done)
+    with torch.no_grad():
+        v_new, v_new_next = learner.value(obs)[:, 0], learner.value(next_obs)[:, 0]
+    assert losses["value_loss"] == pytest.approx(float(expectile_loss(5.0 - v_before, 0.7)), rel=1e-5)
+    weights = torch.exp(3.0 * (5.0 - v_new)).clamp(max=100.0)
+    assert losses["actor_loss"] == pytest.approx(float(-(weights * log_probs).mean()), rel=1e-5)
+    target = rewards + 0.99 * (1.0 - done) * v_new_next
+    assert losses["critic_loss"] == pytest.approx(float((2 * target.pow(2)).mean()), rel=1e-5)
