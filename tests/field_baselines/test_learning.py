@@ -1,5 +1,6 @@
-"""IQL and CPL learn tasks with known answers: IQL on the Gridworld's true rewards reaches the goal by the
-return-maximising (shortest) path; CPL ranks held-out segment pairs as their labels do."""
+"""IQL, CPL and IPL learn tasks with known answers: IQL on the Gridworld's true rewards reaches the goal by the
+return-maximising (shortest) path; CPL ranks held-out segment pairs as their labels do; CPL and IPL act as the
+preferred segments do."""
 
 from __future__ import annotations
 
@@ -7,6 +8,7 @@ import numpy as np
 import pytest
 import torch
 from field_baselines.cpl import CPLConfig, preference_accuracy, train_cpl
+from field_baselines.ipl import IPLConfig, train_ipl
 from field_baselines.iql import IQLConfig, train_iql, transitions_of
 
 TINY = "risky/gridworld/layout1-tiny-v1"
@@ -46,6 +48,8 @@ def _synthetic_pairs(n: int, rng: np.random.Generator) -> dict:
     states[swap], actions[swap] = states[swap][:, ::-1], actions[swap][:, ::-1]
     return {
         "obs": torch.as_tensor(np.eye(5, dtype=np.float32)[states]),
+        "next_obs": torch.as_tensor(np.eye(5, dtype=np.float32)[rng.integers(0, 5, size=(n, 2, 6))]),
+        "terminated": torch.zeros(n, 2, 6),
         "actions": torch.as_tensor(actions),
         "mask": torch.ones(n, 2, 6),
         "label": torch.as_tensor(np.where(swap, 0.0, 1.0), dtype=torch.float32),
@@ -60,4 +64,13 @@ def test_cpl_ranks_held_out_pairs_as_labelled_and_acts_as_the_preferred_segments
     fresh = _synthetic_pairs(200, np.random.default_rng(1))
     assert preference_accuracy(policy, fresh, config.alpha) >= 0.9
     chosen = [int(policy.predict(np.eye(5, dtype=np.float32)[s])[0]) for s in range(5)]
+    assert chosen == [s % 4 for s in range(5)]
+
+
+def test_ipl_acts_as_the_preferred_segments():
+    """The implicit reward of the preferred actions is higher, so their advantage is, and the policy takes them."""
+    pairs = _synthetic_pairs(400, np.random.default_rng(0))
+    config = IPLConfig(hidden=(32,), n_updates=400, batch_size=32, lr=3e-3)
+    learner = train_ipl(pairs, config, seed=0, num_actions=4)
+    chosen = [int(learner.policy.predict(np.eye(5, dtype=np.float32)[s])[0]) for s in range(5)]
     assert chosen == [s % 4 for s in range(5)]

@@ -88,6 +88,8 @@ def test_pair_segments_mask_the_steps_past_an_episode_end():
         episode_lengths=np.array([2, 4]),
         episode_offsets=np.array([0, 2]),
         observations=np.arange(6, dtype=np.float32)[:, None],
+        next_observations=lambda: np.arange(1, 7, dtype=np.float32)[:, None],
+        terminations=np.array([False, True, False, False, False, True]),
         actions=np.arange(6),
         num_actions=6,
         labels=np.array([1.0]),
@@ -96,6 +98,7 @@ def test_pair_segments_mask_the_steps_past_an_episode_end():
     assert seg["mask"].tolist() == [[[1, 1, 0], [1, 1, 1]]]
     assert seg["actions"][0, 1].tolist() == [3, 4, 5] and seg["actions"][0, 0, :2].tolist() == [0, 1]
     assert seg["obs"].shape == (1, 2, 3, 1)
+    assert seg["next_obs"][0, 1, :, 0].tolist() == [4.0, 5.0, 6.0] and seg["terminated"][0, 1].tolist() == [0, 0, 1]
 
 
 def test_accuracy_counts_strict_labels_only_and_is_none_without_them():
@@ -138,3 +141,59 @@ def test_update_order_and_inputs_are_the_references():
     assert losses["actor_loss"] == pytest.approx(float(-(weights * log_probs).mean()), rel=1e-5)
     target = rewards + 0.99 * (1.0 - done) * v_new_next
     assert losses["critic_loss"] == pytest.approx(float((2 * target.pow(2)).mean()), rel=1e-5)
+
+
+def test_ipl_implicit_reward_discounts_a_clamped_detached_next_value():
+    from field_baselines.ipl import IPLConfig, implicit_rewards
+
+    config = IPLConfig(chi2_coeff=0.5, discount=0.99)  # clamp at 1 / (0.5 * 0.01) = 200
+    q = torch.tensor([1.0, 2.0, 0.0], requires_grad=True)
+    next_v = torch.tensor([3.0, 7.0, 1000.0], requires_grad=True)
+    r = implicit_rewards(q, next_v, torch.tensor([0.0, 1.0, 0.0]), config)
+    assert r.tolist() == pytest.approx([1.0 - 0.99 * 3.0, 2.0, -0.99 * 200.0])
+    r.sum().backward()
+    assert next_v.grad is None and q.grad.tolist() == [1.0, 1.0, 1.0]
+
+
+def test_ipl_critic_loss_is_bce_on_segment_sums_plus_chi2_on_every_valid_step():
+    from field_baselines.ipl import ipl_critic_loss
+
+    rewards = torch.tensor([[[[1.0, 2.0], [0.5, 9.0]]], [[[0.0, 0.0], [1.0, 9.0]]]])  # (E=2, B=1, 2, T=2)
+    mask = torch.tensor([[[1.0, 1.0], [1.0, 0.0]]])
+    out = ipl_critic_loss(rewards, mask, torch.tensor([1.0]), chi2_coeff=0.5)
+    # critic 0: sums 3 and 0.5; critic 1: sums 0 and 1; the padded 9s count nowhere
+    assert float(out["preference_loss"]) == pytest.approx((softplus(-2.5) + softplus(1.0)) / 2)
+    assert float(out["chi2_loss"]) == pytest.approx(0.5 * ((1 + 4 + 0.25) + (0 + 0 + 1)) / 6)
+    assert float(out["loss"]) == pytest.approx(float(out["preference_loss"] + out["chi2_loss"]))
+
+
+def test_ipl_update_reads_the_target_critic_and_the_new_value_as_the_reference():
+    from field_baselines.ipl import IPLConfig, ipl_critic_loss, ipl_update
+
+    torch.manual_seed(0)
+    config = IPLConfig(hidden=(8,), lr=1e-2)
+    learner = IQL(3, IQLConfig(hidden=(8,), lr=1e-2), num_actions=2)
+    for critic in learner.critics:
+        torch.nn.init.zeros_(critic.net[-1].weight)
+        torch.nn.init.zeros_(critic.net[-1].bias)
+    for target in learner.target:
+        torch.nn.init.zeros_(target.net[-1].weight)
+        torch.nn.init.constant_(target.net[-1].bias, 5.0)  # target Q = 5, online Q = 0 everywhere
+    batch = {
+        "obs": torch.randn(4, 2, 3, 3),
+        "next_obs": torch.randn(4, 2, 3, 3),
+        "actions": torch.randint(0, 2, (4, 2, 3)),
+        "terminated": torch.zeros(4, 2, 3),
+        "mask": torch.ones(4, 2, 3),
+        "label": torch.tensor([1.0, 0.0, 0.5, 1.0]),
+    }
+    with torch.no_grad():
+        v_before = learner.value(batch["obs"])[..., 0]
+    losses = ipl_update(learner, batch, config)
+    with torch.no_grad():
+        v_new_next = learner.value(batch["next_obs"])[..., 0]
+    assert losses["value_loss"] == pytest.approx(float(expectile_loss(5.0 - v_before.flatten(), 0.7)), rel=1e-5)
+    rewards = (-0.99 * v_new_next).expand(2, -1, -1, -1)  # Q = 0: the reward is -gamma V_new(s')
+    expected = ipl_critic_loss(rewards, batch["mask"], batch["label"], 0.5)
+    assert losses["preference_loss"] == pytest.approx(float(expected["preference_loss"]), rel=1e-5)
+    assert losses["chi2_loss"] == pytest.approx(float(expected["chi2_loss"]), rel=1e-5)

@@ -16,6 +16,7 @@ FACTORIES = {
     "IQL-MR": "field_baselines:make_iql_mr",
     "IQL-PT": "field_baselines:make_iql_pt",
     "CPL": "field_baselines:make_cpl",
+    "IPL": "field_baselines:make_ipl",
 }
 
 
@@ -102,5 +103,5 @@ def test_the_readme_bench_line_names_only_methods_that_exist():
     readme = (PLUGIN.parents[1] / "README.md").read_text()
     (line,) = [line for line in readme.splitlines() if line.startswith("drlhf bench --methods IQL-MR")]
     names = line.split("--methods", 1)[1].split()
-    assert names == ["IQL-MR", "IQL-PT", "CPL", "D-RLHF", "RLHF"]
+    assert names == ["IQL-MR", "IQL-PT", "CPL", "IPL", "D-RLHF", "RLHF"]
     assert set(names) <= set(REGISTRY) | set(FACTORIES)

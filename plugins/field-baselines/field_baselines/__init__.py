@@ -7,6 +7,8 @@ contract (:mod:`drlhf_algos.benchmark.api`) only.
   Transformer's network without its preference attention), the model the paper's RLHF method uses.
 - ``CPL``: Contrastive Preference Learning (Hejna et al., 2024), a policy fitted to the preferences directly, with
   no reward model and no RL (:mod:`field_baselines.cpl`).
+- ``IPL``: Inverse Preference Learning (Hejna & Sadigh, 2023), IQL whose critic's implicit reward is fitted to the
+  preferences, no reward model (:mod:`field_baselines.ipl`).
 """
 
 from __future__ import annotations
@@ -33,4 +35,11 @@ def make_cpl():
     return CPL()
 
 
-__all__ = ["make_cpl", "make_iql_mr", "make_iql_pt"]
+def make_ipl():
+    """The ``IPL`` method (entry point of the ``drlhf_algos.methods`` group)."""
+    from field_baselines.ipl import IPL
+
+    return IPL()
+
+
+__all__ = ["make_cpl", "make_iql_mr", "make_iql_pt", "make_ipl"]

@@ -89,8 +89,9 @@ def preference_accuracy(policy: Policy, segments: dict, alpha: float) -> float |
 
 
 def pair_segments(data) -> dict:
-    """Both segments of every pair of ``PreferenceData`` as tensors: ``obs`` (M, 2, T, obs_dim), ``actions``
-    (M, 2, T[, act_dim]), ``mask`` (M, 2, T), 1 on steps inside the episode, and ``label`` (M,)."""
+    """Both segments of every pair of ``PreferenceData`` as tensors: ``obs`` and ``next_obs`` (M, 2, T, obs_dim),
+    ``actions`` (M, 2, T[, act_dim]), ``terminated`` and ``mask`` (M, 2, T; the mask is 1 on steps inside the
+    episode), and ``label`` (M,)."""
     t = np.arange(data.segment_length)
     step = data.pair_starts[:, :, None] + t  # (M, 2, T)
     inside = step < data.episode_lengths[data.pair_episodes][:, :, None]
@@ -98,6 +99,8 @@ def pair_segments(data) -> dict:
     actions = torch.as_tensor(data.actions[flat])
     return {
         "obs": torch.as_tensor(data.observations[flat], dtype=torch.float32),
+        "next_obs": torch.as_tensor(data.next_observations()[flat], dtype=torch.float32),
+        "terminated": torch.as_tensor(data.terminations[flat], dtype=torch.float32),
         "actions": actions.long() if data.num_actions is not None else actions.float(),
         "mask": torch.as_tensor(inside, dtype=torch.float32),
         "label": torch.as_tensor(data.labels, dtype=torch.float32),

@@ -124,7 +124,8 @@ class IQL:
             for name, module in (("value", self.value), ("critic", self.critics), ("actor", self.policy))
         }
 
-    def _step(self, name: str, loss: torch.Tensor) -> float:
+    def optimise(self, name: str, loss: torch.Tensor) -> float:
+        """One step of optimiser ``name`` (value, critic or actor) on ``loss``; its value."""
         self.optims[name].zero_grad()
         loss.backward()
         self.optims[name].step()
@@ -135,13 +136,13 @@ class IQL:
         with torch.no_grad():
             q = torch.minimum(*(t(obs, actions) for t in self.target))
         v = self.value(obs)[:, 0]
-        value_loss = self._step("value", expectile_loss(q - v, c.expectile))
+        value_loss = self.optimise("value", expectile_loss(q - v, c.expectile))
         with torch.no_grad():
             weights = advantage_weights(q, self.value(obs)[:, 0], c.temperature)
             target = rewards + c.discount * (1.0 - terminated) * self.value(next_obs)[:, 0]
-        act_loss = self._step("actor", actor_loss(self.policy.log_prob(obs, actions), weights))
+        act_loss = self.optimise("actor", actor_loss(self.policy.log_prob(obs, actions), weights))
         q1, q2 = (critic(obs, actions) for critic in self.critics)
-        crit_loss = self._step("critic", critic_loss(q1, q2, target))
+        crit_loss = self.optimise("critic", critic_loss(q1, q2, target))
         with torch.no_grad():
             for p, tp in zip(self.critics.parameters(), self.target.parameters(), strict=True):
                 tp.mul_(1.0 - c.target_tau).add_(c.target_tau * p)
