@@ -197,3 +197,42 @@ def test_ipl_update_reads_the_target_critic_and_the_new_value_as_the_reference()
     expected = ipl_critic_loss(rewards, batch["mask"], batch["label"], 0.5)
     assert losses["preference_loss"] == pytest.approx(float(expected["preference_loss"]), rel=1e-5)
     assert losses["chi2_loss"] == pytest.approx(float(expected["chi2_loss"]), rel=1e-5)
+
+
+def test_continuous_policy_keeps_its_mean_in_the_action_box_and_scores_gaussian_log_probs():
+    from field_baselines.policy import Policy
+
+    policy = Policy(2, (8,), action_low=[-2.0, 0.0], action_high=[2.0, 1.0])
+    torch.nn.init.zeros_(policy.net[-1].weight)
+    torch.nn.init.zeros_(policy.net[-1].bias)
+    action, _ = policy.predict(np.zeros(2, dtype=np.float32))
+    assert action.tolist() == pytest.approx([0.0, 0.5])  # tanh(0): the box's centre
+    with torch.no_grad():
+        policy.net[-1].bias.fill_(50.0)
+    assert np.allclose(policy.predict(np.zeros((3, 2), dtype=np.float32))[0], [[2.0, 1.0]] * 3)
+    with torch.no_grad():
+        policy.net[-1].bias.zero_()
+    log_prob = policy.log_prob(torch.zeros(1, 2), torch.tensor([[1.0, 0.5]]))
+    std = torch.tensor([2.0, 0.5])  # exp(log_std = 0) times the half widths
+    expected = torch.distributions.Normal(torch.tensor([0.0, 0.5]), std).log_prob(torch.tensor([1.0, 0.5])).sum()
+    assert float(log_prob.detach()) == pytest.approx(float(expected))
+
+
+def test_iql_trains_on_continuous_actions():
+    from types import SimpleNamespace
+
+    from field_baselines.iql import train_iql
+
+    rng = np.random.default_rng(0)
+    transitions = {
+        "obs": rng.normal(size=(64, 3)),
+        "actions": rng.uniform(-1, 1, size=(64, 2)),
+        "rewards": rng.normal(size=64),
+        "next_obs": rng.normal(size=(64, 3)),
+        "terminated": np.zeros(64),
+    }
+    space = SimpleNamespace(low=-np.ones(2, np.float32), high=np.ones(2, np.float32))
+    learner = train_iql(transitions, IQLConfig(hidden=(8,), n_updates=5, batch_size=16), 0, None, space)
+    assert set(learner.last_losses) == {"value_loss", "actor_loss", "critic_loss"}
+    assert all(np.isfinite(v) for v in learner.last_losses.values())
+    assert learner.policy.predict(np.zeros(3, np.float32))[0].shape == (2,)
