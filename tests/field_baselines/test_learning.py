@@ -27,7 +27,7 @@ def gridworld(tmp_path_factory):
 
 def test_iql_on_true_rewards_takes_the_return_maximising_path(gridworld, monkeypatch):
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(gridworld))
-    from drlhf_algos.benchmark.dataset_env import dataset_env
+    from drlhf_algos.dataset_env import dataset_env
 
     from drlhf_algos import evaluate, from_minari
 
