@@ -3,7 +3,7 @@
 Build an ``OfflineDataset`` from flat transition arrays, pick a ``RewardSource`` (true rewards, a reward
 model's mean, or fresh Gaussian draws; learned ones through ``normalise_rewards``), ``make_learner`` from a
 config, ``train`` it, and ``learned_policy`` gives an SB3-style policy to ``evaluate`` (``policy.save(path)``,
-``load_policy(path)``). Several seeds of a discrete learner train as one batched population
+``load_policy(path)``). Several seeds of any learner train as one batched population
 (``make_learner(..., seed=[...])``, ``train_population``). The learner classes and their
 losses live in the submodules (``drlhf_algos.offline.cql``, ``.codac``, ``.discrete``, ``.losses``).
 """

@@ -32,15 +32,10 @@ def make_learner(
     ``threshold_range`` in the config, the range comes from the data's returns-to-go under draws of ``rewards``
     (see ``threshold_range_from_data``; its generator is seeded with ``seed`` and separate from training's).
 
-    A sequence of seeds (discrete actions only) gives a population learner for ``train_population``; ``rewards``
+    A sequence of seeds gives a population learner for ``train_population``; ``rewards``
     is then one source for all seeds or one per seed, and static CVaR gets each seed's range from its own."""
     is_codac = isinstance(config, CODACConfig)
     population = not isinstance(seed, numbers.Integral)
-    if population and not dataset.discrete:
-        raise ValueError(
-            "a population of seeds is built for discrete actions only: the continuous learners are FLOP-bound at "
-            "their shapes, where stacking seeds saves nothing (see drlhf_algos.offline.discrete); train each seed"
-        )
     threshold_range = None
     if is_codac and config.objective == "static_cvar" and config.threshold_range is None:
         if population:

@@ -28,6 +28,10 @@ from .data import TransitionBatch
 from .losses import conservative_penalty, next_threshold, quantile_huber_loss
 from .multipliers import LagrangeMultiplier
 from .networks import EnsembleMLP, QuantileEnsemble, adam, compiled, soft_update_
+from .population import SHARED as _SHARED
+from .population import per_seed_ranges as _per_seed_ranges
+from .population import stack as _stack
+from .population import take as _take
 from .static_cvar import ThresholdScaler, tie_broken_score
 
 
@@ -160,34 +164,6 @@ class _DiscreteLearner:
 
     def _lone(self, seed: int, s: int):
         raise NotImplementedError
-
-
-def _take(state, index):
-    """The slice ``index`` of every tensor in a (nested) state dict that carries a seed or member dimension."""
-    if isinstance(state, dict):
-        return {k: v if k in _SHARED else _take(v, index) for k, v in state.items()}
-    if isinstance(state, list):
-        return [_take(v, index) for v in state]
-    if isinstance(state, torch.Tensor) and state.dim() > 0:
-        return state[index].clone()
-    return state
-
-
-def _stack(parts: list):
-    """Inverse of ``_take``: lone states joined along the member dimension (tensors with one) or stacked into a seed
-    dimension (a lone learner's scalars, e.g. its Lagrange multiplier)."""
-    first = parts[0]
-    if isinstance(first, dict):
-        return {k: v if k in _SHARED else _stack([p[k] for p in parts]) for k, v in first.items()}
-    if isinstance(first, list):
-        return [_stack(list(group)) for group in zip(*parts, strict=True)]
-    if isinstance(first, torch.Tensor):
-        return torch.cat(parts) if first.dim() > 0 else torch.stack(parts)
-    return first
-
-
-# Entries without a seed or member dimension: the IQN cosine frequencies, Adam's step counts and hyperparameters.
-_SHARED = frozenset({"cosine_freqs", "step", "param_groups"})
 
 
 def _seeds_and_init(seed, build) -> tuple[torch.nn.Module, tuple[int, ...] | None]:
@@ -325,12 +301,3 @@ class DiscreteCODAC(_DiscreteLearner):
             ]
         )
         return td_loss, conservative_penalty(z[..., -1, :], z_data[..., -1], cfg.temperature)
-
-
-def _per_seed_ranges(threshold_range, n_seeds: int) -> list[tuple[float, float]]:
-    ranges = list(threshold_range)
-    if len(ranges) == 2 and all(isinstance(x, numbers.Real) for x in ranges):
-        return [tuple(map(float, ranges))] * n_seeds  # one range for every seed
-    if len(ranges) != n_seeds:
-        raise ValueError(f"threshold_range gives {len(ranges)} ranges for {n_seeds} seeds")
-    return [tuple(map(float, r)) for r in ranges]

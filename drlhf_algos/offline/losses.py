@@ -10,21 +10,23 @@ import torch.nn.functional as F
 
 
 def quantile_huber_loss(
-    pred: torch.Tensor, target: torch.Tensor, taus: torch.Tensor, kappa: float = 1.0
+    pred: torch.Tensor, target: torch.Tensor, taus: torch.Tensor, kappa: float = 1.0, keep: int = 0
 ) -> torch.Tensor:
     """Quantile-Huber TD loss (paper Eq. 12; Dabney et al. 2018), the mean over batch, N fractions and M targets.
 
     pred (..., N) predicted quantiles at fractions taus (..., N); target (..., M) target samples (no gradient).
     ``rho(u) = |tau - 1{u < 0}| * huber_kappa(u) / kappa`` with ``u = target_j - pred_i``. Eq. 12 and CODAC's code
     average over the predicted fractions (CODAC: ``rho.sum(-1).mean()`` with target weights summing to 1), so the
-    loss does not grow with N and the conservative weight keeps its meaning next to it.
+    loss does not grow with N and the conservative weight keeps its meaning next to it. ``keep`` leading dims
+    (a population's seeds) are kept: the mean is then taken over the rest, one loss per leading index.
     """
     assert pred.shape == taus.shape, f"pred {tuple(pred.shape)} and taus {tuple(taus.shape)} differ"
     assert pred.shape[:-1] == target.shape[:-1], f"pred {tuple(pred.shape)} vs target {tuple(target.shape)}"
     u = target.detach().unsqueeze(-2) - pred.unsqueeze(-1)  # (..., N, M)
     huber = F.huber_loss(u, torch.zeros_like(u), reduction="none", delta=kappa)
     weight = torch.abs(taus.unsqueeze(-1) - (u.detach() < 0).to(u.dtype))
-    return (weight * huber / kappa).mean()
+    loss = weight * huber / kappa
+    return loss.mean() if keep == 0 else loss.flatten(keep).mean(-1)
 
 
 def conservative_penalty(ood_values: torch.Tensor, data_values: torch.Tensor, temperature: float = 1.0) -> torch.Tensor:
@@ -46,8 +48,11 @@ def lagrange_multiplier_loss(log_multiplier: torch.Tensor, penalty: torch.Tensor
 
 
 def entropy_temperature_loss(log_alpha: torch.Tensor, log_prob: torch.Tensor, target_entropy: float) -> torch.Tensor:
-    """SAC's automatic entropy tuning loss."""
-    return -(log_alpha * (log_prob.detach() + target_entropy)).mean()
+    """SAC's automatic entropy tuning loss: log_alpha () and log_prob (B,), or one per seed, (S,) and (S, B) (the
+    seeds' losses summed, so each gets the gradient it gets alone)."""
+    if log_alpha.dim() == 0:
+        return -(log_alpha * (log_prob.detach() + target_entropy)).mean()
+    return -(log_alpha.unsqueeze(-1) * (log_prob.detach() + target_entropy)).mean(-1).sum()
 
 
 def cvar_fractions(shape: tuple[int, ...], alpha: float, device=None) -> torch.Tensor:

@@ -36,8 +36,15 @@ class _LogScalar:
 class EntropyTemperature(_LogScalar):
     """SAC's alpha, tuned so that the policy entropy approaches ``target_entropy`` (default -act_dim)."""
 
-    def __init__(self, target_entropy: float, lr: float, initial: float = 1.0, device: str | torch.device = "cpu"):
-        super().__init__(initial, lr, device)
+    def __init__(
+        self,
+        target_entropy: float,
+        lr: float,
+        initial: float = 1.0,
+        device: str | torch.device = "cpu",
+        shape: tuple[int, ...] = (),
+    ):
+        super().__init__(initial, lr, device, shape)
         self.target_entropy = target_entropy
 
     def update(self, log_prob: torch.Tensor) -> None:

@@ -16,6 +16,7 @@ from torch import nn
 from torch.distributions import Normal, TanhTransform, TransformedDistribution
 
 N_COSINES = 64  # IQN cosine embedding size (CODAC default)
+_LOG_SQRT_2PI = math.log(math.sqrt(2 * math.pi))
 
 
 class EnsembleLinear(nn.Module):
@@ -151,32 +152,46 @@ class TanhGaussianActor(nn.Module):
         low: list[float],
         high: list[float],
         bf16: bool = False,
+        n_members: int = 1,
     ):
+        """``n_members`` > 1: that many independent actors (one per seed of a population), input (S, B, obs_dim);
+        such an actor is never saved (its seeds are, as lone actors), so ``spec`` leaves the count out."""
         super().__init__()
-        self.bf16 = bf16
+        self.bf16, self.n_members = bf16, n_members
         self.spec = dict(
             obs_dim=obs_dim, act_dim=act_dim, hidden=list(hidden), low=list(low), high=list(high), bf16=bf16
         )
-        self.trunk = _ensemble_stack(1, [obs_dim, *hidden], layer_norm=False, last_activation=True)
-        self.mean_and_log_std = EnsembleLinear(1, hidden[-1], 2 * act_dim)
+        self.trunk = _ensemble_stack(n_members, [obs_dim, *hidden], layer_norm=False, last_activation=True)
+        self.mean_and_log_std = EnsembleLinear(n_members, hidden[-1], 2 * act_dim)
         low_t, high_t = torch.tensor(low, dtype=torch.float32), torch.tensor(high, dtype=torch.float32)
         self.register_buffer("scale", (high_t - low_t) / 2)
         self.register_buffer("offset", (high_t + low_t) / 2)
 
     def _mean_and_log_std(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         with _matmul_precision(obs, self.bf16):
-            return self.mean_and_log_std(self.trunk(obs))[0].float().chunk(2, dim=-1)  # (B, act_dim) each
+            out = self.mean_and_log_std(self.trunk(obs))  # (S, B, 2 * act_dim); S = 1 for obs (B, obs_dim)
+            return (out[0] if obs.dim() == 2 else out).float().chunk(2, dim=-1)  # ([S,] B, act_dim) each
 
     def distribution(self, obs: torch.Tensor) -> TransformedDistribution:
         mean, log_std = self._mean_and_log_std(obs)
         base = Normal(mean, log_std.clamp(-5.0, 2.0).exp())
         return TransformedDistribution(base, [TanhTransform(cache_size=1)])
 
-    def forward(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """A reparameterised sample and its log-probability: (B, act_dim), (B,)."""
-        dist = self.distribution(obs)
-        squashed = dist.rsample()
-        log_prob = dist.log_prob(squashed).sum(-1) - torch.log(self.scale).sum()
+    def forward(self, obs: torch.Tensor, noise: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """A reparameterised sample and its log-probability: ([S,] B, act_dim), ([S,] B).
+
+        ``noise``: the standard-normal draws (default: from torch's global generator, as ``distribution(obs)
+        .rsample()`` draws them). The sample and log-probability are ``distribution``'s, op for op (so the same
+        to the bit), without the distribution objects and their argument checks."""
+        mean, log_std = self._mean_and_log_std(obs)
+        std = log_std.clamp(-5.0, 2.0).exp()
+        if noise is None:
+            noise = torch.empty_like(mean).normal_()
+        x = mean + noise * std
+        squashed = torch.tanh(x)  # the ops in distribution's order: autograd sums gradients in creation order
+        log_det = 2.0 * (math.log(2.0) - x - F.softplus(-2.0 * x))  # TanhTransform.log_abs_det_jacobian
+        base = -((x - mean) ** 2) / (2 * std**2) - std.log() - _LOG_SQRT_2PI  # Normal.log_prob
+        log_prob = (-log_det + base).sum(-1) - torch.log(self.scale).sum()
         return squashed * self.scale + self.offset, log_prob
 
     def deterministic(self, obs: torch.Tensor) -> torch.Tensor:

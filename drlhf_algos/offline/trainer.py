@@ -146,7 +146,7 @@ def train_population(
     run_dirs: Sequence[str | os.PathLike] | None = None,
     on_update: Callable[[int, dict[str, list[float]]], None] | None = None,
 ) -> dict[str, list[float]]:
-    """``train`` for a population learner (a discrete learner built with a sequence of seeds), all seeds at once.
+    """``train`` for a population learner (one built with a sequence of seeds), all seeds at once.
 
     Seed s draws its batch indices and reward samples from ``np.random.default_rng(seeds[s])`` and its learner's
     random numbers from its own generator, in the order ``train(seed=seeds[s])`` draws them, so each seed follows

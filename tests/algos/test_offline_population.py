@@ -133,9 +133,6 @@ def test_population_refuses_mismatched_checkpoints_and_inputs(tmp_path):
         train_population(fresh, data, sources[:2], TrainConfig(n_updates=4, batch_size=8))
     with pytest.raises(ValueError, match="sequence of seeds"):
         train_population(make_learner(config, data, sources[0], seed=3), data, sources[0], TrainConfig(n_updates=1))
-    continuous = OfflineDataset(np.zeros((10, 2)), np.zeros((10, 2)), np.zeros((10, 2)), np.zeros(10, bool))
-    with pytest.raises(ValueError, match="discrete actions only"):
-        make_learner(config, continuous, GaussianRewards(np.zeros(10), np.ones(10)), seed=[0, 1])
     with pytest.raises(ValueError, match=r"learner.member\(s\)"):
         learned_policy(learner)
     with pytest.raises(ValueError, match="need a population"):
