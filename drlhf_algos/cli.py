@@ -86,7 +86,10 @@ def _run(args) -> int:
     from drlhf_algos.benchmark.sweep import run_sweep
 
     specs = _specs(args)
-    results = run_sweep(specs, args.results, args.backend, args.workers, args.address, progress=not args.quiet)
+    populations = not args.seed_by_seed
+    results = run_sweep(
+        specs, args.results, args.backend, args.workers, args.address, not args.quiet, populations=populations
+    )
     records = [load_run(Path(args.results) / r["key"] / RESULT_FILE) for r in results]
     print(format_markdown(build_tables(records)))
     for result in results if args.command == "train" else ():
@@ -174,6 +177,11 @@ def _add_run_arguments(parser: argparse.ArgumentParser, many: bool) -> None:
     parser.add_argument("--workers", type=_count, default=1, help="parallel runs (one torch thread each)")
     parser.add_argument("--mirror", help="download missing datasets from this mirror (default: build from recipe)")
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
+    parser.add_argument(
+        "--seed-by-seed",
+        action="store_true",
+        help="train each seed's offline learner alone, not the seeds of one method as one batched population",
+    )
     parser.add_argument("--verify", action="store_true", help="hash every dataset file again before the runs")
 
 

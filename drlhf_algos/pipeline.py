@@ -5,6 +5,7 @@ learner -> train -> evaluate.
 also a public function here that returns what the next needs, so a study that changes one stage (the sigma check
 sets the reward std by hand) calls the others as they are. Every stage's seconds land in a :class:`Stopwatch`.
 ``PaperMethod`` (the harness's methods), the sigma check and the ``results/`` generators run through this module.
+:func:`run_population` runs several seeds of one method with their offline learners trained as one population.
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ from drlhf_algos.offline import (
     make_learner,
     normalise_rewards,
     train,
+    train_population,
 )
 from drlhf_algos.preferences import PreferenceData
 from drlhf_algos.reward import (
@@ -61,6 +63,7 @@ __all__ = [
     "offline_dataset",
     "relabel_rewards",
     "run_pipeline",
+    "run_population",
     "train_learner",
     "true_rewards",
 ]
@@ -245,12 +248,7 @@ def run_pipeline(
         model = fit_reward(data, config.reward, seed, reward_cache, progress, watch)
         rewards = normalise(relabel_rewards(model, data, watch), config, model, watch)
     dataset = offline_dataset(data, watch)
-    if data.num_actions is not None:
-        action_space = None
-    elif action_space is None:
-        env = env_factory()
-        action_space = env.action_space
-        env.close()
+    action_space = _action_space(data, env_factory, action_space)
     learner = build_learner(config.offline, dataset, rewards.source, seed, action_space, watch)
 
     def acting():
@@ -262,3 +260,71 @@ def run_pipeline(
     policy = acting()
     result = evaluate_policy(policy, env_factory, config.evaluation.episodes, seed, on_step, watch)
     return PipelineResult(rewards, dataset, learner, policy, result, watch.seconds)
+
+
+def _action_space(data: PreferenceData, env_factory, action_space):
+    if data.num_actions is not None:
+        return None
+    if action_space is None:
+        env = env_factory()
+        action_space = env.action_space
+        env.close()
+    return action_space
+
+
+def run_population(
+    data: PreferenceData,
+    config: MethodConfig,
+    seeds: list[int],
+    env_factory: Callable[[], Any],
+    *,
+    reward_caches: list[Path | None] | None = None,
+    run_dirs: list[Path] | None = None,
+    curves: list[Callable] | None = None,
+    on_steps: list[StepHook | None] | None = None,
+    action_space=None,
+    progress: bool = False,
+) -> list[PipelineResult]:
+    """:func:`run_pipeline` for each of ``seeds`` (the per-seed arguments are lists, one entry per seed), with the
+    seeds' offline learners trained as one population (``train_population``): each seed's reward model, learner
+    initialisation, batches, random draws, evaluation and checkpoints are those of its lone run, and its numbers
+    equal the lone run's up to float rounding. The population's learner and training seconds are split evenly
+    over the seeds' stopwatches."""
+    n = len(seeds)
+    reward_caches = reward_caches or [None] * n
+    watches = [Stopwatch() for _ in seeds]
+    stages = []
+    for seed, cache, watch in zip(seeds, reward_caches, watches, strict=True):
+        if config.reward is None:
+            stages.append(true_rewards(data))
+        else:
+            model = fit_reward(data, config.reward, seed, cache, progress, watch)
+            stages.append(normalise(relabel_rewards(model, data, watch), config, model, watch))
+    shared = Stopwatch()
+    dataset = offline_dataset(data, shared)
+    action_space = _action_space(data, env_factory, action_space)
+    sources = [stage.source for stage in stages]
+    population = build_learner(config.offline, dataset, sources, list(seeds), action_space, shared)
+
+    def acting(s: int):
+        return lambda: acting_policy(population.member(s), stages[s], data.num_actions, config.offline)
+
+    hooks = [None if curves is None else curves[s](acting(s)) for s in range(n)]
+
+    def on_update(step: int, metrics: dict[str, list[float]]) -> None:
+        for s, hook in enumerate(hooks):
+            if hook is not None:
+                hook(step, {name: values[s] for name, values in metrics.items()})
+
+    schedule = replace(config.train, progress=progress)
+    with shared.stage("train"):
+        train_population(population, dataset, sources, schedule, run_dirs, on_update)
+    results = []
+    for s, (seed, watch) in enumerate(zip(seeds, watches, strict=True)):
+        for name, seconds in shared.seconds.items():
+            watch.seconds[name] = watch.seconds.get(name, 0.0) + seconds / n
+        policy = acting(s)()
+        hook = None if on_steps is None else on_steps[s]
+        result = evaluate_policy(policy, env_factory, config.evaluation.episodes, seed, hook, watch)
+        results.append(PipelineResult(stages[s], dataset, population.member(s), policy, result, watch.seconds))
+    return results

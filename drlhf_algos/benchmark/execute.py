@@ -126,16 +126,9 @@ class RunFailed(RuntimeError):
     """A method's run raised; the message names the run key, method, seed and dataset (the cause is chained)."""
 
 
-def execute(spec: RunSpec | dict, results_dir: str | os.PathLike, progress: bool = False) -> dict:
-    """Run ``spec`` unless its result exists; return the stored result dict. A run that raises (an invalid action
-    of its policy included) writes no result and raises :class:`RunFailed` naming it."""
-    spec, method, config = resolve(spec)
-    existing = read_result(results_dir, spec)
-    if existing is not None:
-        return existing
+def _context(spec: RunSpec, config, results_dir: str | os.PathLike, progress: bool) -> RunContext:
     run_dir = Path(results_dir) / spec.key()
-    start = time.perf_counter()
-    context = RunContext(
+    return RunContext(
         workdir=run_dir / "work",
         run_dir=run_dir,
         seed=spec.seed,
@@ -144,12 +137,17 @@ def execute(spec: RunSpec | dict, results_dir: str | os.PathLike, progress: bool
         config=config,
         env_factory=_env_factory(spec),
     )
-    try:
-        outcome = method.run(spec, context)
-        _check_outcome(outcome, spec.method)
-    except Exception as err:
-        what = f"run {spec.key()} ({spec.method} seed {spec.seed} on {spec.dataset_id})"
-        raise RunFailed(f"{what}: {err if isinstance(err, ValueError) else f'{type(err).__name__}: {err}'}") from err
+
+
+def _failed(specs: list[RunSpec], err: Exception) -> RunFailed:
+    spec = specs[0]
+    seeds = ", ".join(str(s.seed) for s in specs)
+    keys = ", ".join(s.key() for s in specs)
+    what = f"run {keys} ({spec.method} seed {seeds} on {spec.dataset_id})"
+    return RunFailed(f"{what}: {err if isinstance(err, ValueError) else f'{type(err).__name__}: {err}'}")
+
+
+def _write_result(spec: RunSpec, outcome: RunOutcome, run_dir: Path, wall_time_s: float) -> dict:
     result = {
         "format": RESULT_FORMAT,
         "key": spec.key(),
@@ -158,9 +156,59 @@ def execute(spec: RunSpec | dict, results_dir: str | os.PathLike, progress: bool
         "episode_violations": [float(x) for x in outcome.episode_violations],
         "extra": outcome.extras.to_json(),
         "versions": library_versions(),
-        "wall_time_s": time.perf_counter() - start,
+        "wall_time_s": wall_time_s,
     }
     if outcome.episode_successes is not None:
         result["episode_successes"] = [bool(x) for x in outcome.episode_successes]
     write_json_atomic(run_dir / RESULT_FILE, result)
     return result
+
+
+def execute(spec: RunSpec | dict, results_dir: str | os.PathLike, progress: bool = False) -> dict:
+    """Run ``spec`` unless its result exists; return the stored result dict. A run that raises (an invalid action
+    of its policy included) writes no result and raises :class:`RunFailed` naming it."""
+    spec, method, config = resolve(spec)
+    existing = read_result(results_dir, spec)
+    if existing is not None:
+        return existing
+    context = _context(spec, config, results_dir, progress)
+    start = time.perf_counter()
+    try:
+        outcome = method.run(spec, context)
+        _check_outcome(outcome, spec.method)
+    except Exception as err:
+        raise _failed([spec], err) from err
+    return _write_result(spec, outcome, context.run_dir, time.perf_counter() - start)
+
+
+def population_key(spec: RunSpec) -> str:
+    """What the seeds of one population share: the spec's run key with its seed set to 0."""
+    return replace(spec, seed=0).key()
+
+
+def execute_population(specs, results_dir: str | os.PathLike, progress: bool = False) -> list[dict]:
+    """Run ``specs`` (seeds of one dataset, method, preset and config) whose results do not exist yet, as one
+    population where the method offers ``run_population`` (the paper methods: their offline learners trained as
+    one batched computation); otherwise one after another (:func:`execute`). Each seed's result is written as its
+    lone run writes it; ``wall_time_s`` is the population's wall time divided by its seeds. Returns the results in
+    the order of ``specs``."""
+    resolved = [resolve(s) for s in specs]
+    if len({population_key(spec) for spec, _, _ in resolved}) > 1:
+        raise ValueError("a population's specs may differ in their seed only")
+    todo = [(spec, config) for spec, _, config in resolved if read_result(results_dir, spec) is None]
+    method = resolved[0][1]
+    if len(todo) < 2 or not callable(getattr(method, "run_population", None)):
+        return [execute(spec, results_dir, progress) for spec, _, _ in resolved]
+    todo_specs = [spec for spec, _ in todo]
+    contexts = [_context(spec, config, results_dir, progress) for spec, config in todo]
+    start = time.perf_counter()
+    try:
+        outcomes = method.run_population(todo_specs, contexts)
+        for outcome in outcomes:
+            _check_outcome(outcome, todo_specs[0].method)
+    except Exception as err:
+        raise _failed(todo_specs, err) from err
+    wall = (time.perf_counter() - start) / len(todo)
+    for spec, outcome, context in zip(todo_specs, outcomes, contexts, strict=True):
+        _write_result(spec, outcome, context.run_dir, wall)
+    return [read_result(results_dir, spec) for spec, _, _ in resolved]

@@ -16,11 +16,13 @@ def run_sweep(
     n_workers: int = 1,
     address: str | None = None,
     progress: bool = True,
+    populations: bool = True,
 ) -> list[dict]:
     """Run every spec without a stored result; return all results in the order of ``specs``.
 
     A spec without its config is resolved first (method, config, overrides), so a bad name or override fails before
-    any work; one that carries its config (as ``drlhf bench`` builds them) is not resolved again."""
+    any work; one that carries its config (as ``drlhf bench`` builds them) is not resolved again. With
+    ``populations``, the seeds of one (dataset, method, preset, config) run as one population (see ``backends``)."""
     runner = get_backend(backend)
     specs = [resolve(s)[0] for s in specs]
     todo = [s for s in specs if read_result(results_dir, s) is None]
@@ -30,7 +32,9 @@ def run_sweep(
 
         bar = tqdm(total=len(todo), desc="runs", unit="run")
     try:
-        for result in runner(todo, results_dir, n_workers, address=address, progress=bar is not None):
+        for result in runner(
+            todo, results_dir, n_workers, address=address, progress=bar is not None, populations=populations
+        ):
             if bar is not None:
                 bar.set_postfix_str(f"{result['spec']['method']} seed {result['spec']['seed']}")
                 bar.update()

@@ -19,7 +19,7 @@ from drlhf_algos.benchmark.api import LearningCurve, RunContext, RunExtras, RunO
 from drlhf_algos.config import to_plain
 from drlhf_algos.methods.presets import method_config
 from drlhf_algos.methods.rollouts import PathRecorder, reward_map, task_geometry
-from drlhf_algos.pipeline import MethodConfig, run_pipeline
+from drlhf_algos.pipeline import MethodConfig, run_pipeline, run_population
 from drlhf_algos.preferences import from_minari
 
 POLICY_FILE, REWARD_MODEL_FILE = "policy.pt", "reward_model.pt"
@@ -43,28 +43,54 @@ class PaperMethod:
         return method_config(self.name, preset)
 
     def run(self, spec: RunSpec, context: RunContext) -> RunOutcome:
-        config: MethodConfig = context.config
+        return self.run_population([spec], [context])[0]
+
+    def run_population(self, specs: list[RunSpec], contexts: list[RunContext]) -> list[RunOutcome]:
+        """Several seeds of one (dataset, config) at once, their offline learners trained as one population
+        (:func:`~drlhf_algos.pipeline.run_population`); one spec runs alone (:func:`run_pipeline`). Each seed's
+        outcome and artefacts are those of its lone run, up to float rounding."""
+        spec, context, config = specs[0], contexts[0], contexts[0].config
         data = from_minari(spec.dataset_id)
         if config.reward is None and (data.privileged is None or data.privileged.rewards is None):
             raise ValueError(f"{self.name} needs the dataset's true rewards; {spec.dataset_id} records none")
         env = context.make_env()
         space, geometry = env.action_space, task_geometry(env)
         env.close()
-        cache = None if config.reward is None else self._reward_cache(spec, config, context)
-        paths = PathRecorder(config.evaluation.trajectories, geometry)
-        curve = _Curve(context.workdir / "curve.json", config, context, spec.seed)
-        done = run_pipeline(
-            data,
-            config,
-            spec.seed,
-            context.make_env,
-            reward_cache=cache,
-            run_dir=context.workdir / "offline",
-            curve=curve.bind,
-            on_step=paths,
-            action_space=space,
-            progress=context.progress,
-        )
+        pairs = list(zip(specs, contexts, strict=True))
+        caches = [None if config.reward is None else self._reward_cache(s, config, c) for s, c in pairs]
+        paths = [PathRecorder(config.evaluation.trajectories, geometry) for _ in specs]
+        curves = [_Curve(c.workdir / "curve.json", config, c, s.seed) for s, c in pairs]
+        common = dict(action_space=space, progress=context.progress)
+        if len(specs) == 1:
+            done = [
+                run_pipeline(
+                    data,
+                    config,
+                    spec.seed,
+                    context.make_env,
+                    reward_cache=caches[0],
+                    run_dir=context.workdir / "offline",
+                    curve=curves[0].bind,
+                    on_step=paths[0],
+                    **common,
+                )
+            ]
+        else:
+            done = run_population(
+                data,
+                config,
+                [s.seed for s in specs],
+                context.make_env,
+                reward_caches=caches,
+                run_dirs=[c.workdir / "offline" for c in contexts],
+                curves=[c.bind for c in curves],
+                on_steps=paths,
+                **common,
+            )
+        parts = zip(done, caches, paths, curves, contexts, strict=True)
+        return [self._outcome(data, geometry, *part) for part in parts]
+
+    def _outcome(self, data, geometry, done, cache, paths, curve, context: RunContext) -> RunOutcome:
         if cache is not None:
             shutil.copyfile(cache, context.run_dir / REWARD_MODEL_FILE)
         done.policy.save(context.run_dir / POLICY_FILE)

@@ -10,8 +10,7 @@ batch is row s of a (S, B, ...) batch, the losses are summed over seeds (so each
 alone; Adam and Polyak averaging are elementwise), and its random numbers come from its own generator in the order
 a lone run draws them. Small discrete networks are bound by per-op overhead, so S seeds cost much less than S
 updates (``bench/offline_update_rate.py``). ``member(s)`` returns seed s as a lone learner. The continuous learners
-are not vectorised this way: at their shapes an update is bound by FLOPs, and stacking seeds saved nothing
-(measured with a compiled re-implementation; see the bench's docstring).
+have populations of the same layout (``actor_critic``); the state helpers are in ``population``.
 """
 
 from __future__ import annotations
