@@ -187,8 +187,8 @@ class ContinuousActorCritic:
 
     def _policy_samples(self, ctx: Contexts) -> PolicySamples:
         batch, k, act_dim = ctx.now.shape[-2], self.config.n_sampled_actions, self.actor.spec["act_dim"]
-        states = torch.cat([ctx.now, ctx.next], dim=-2).repeat_interleave(k, dim=-2)  # ([S,] 2*B*K, ctx)
-        actions, log_prob = self.actor(states, self._normal(2 * batch * k, act_dim))
+        states = torch.cat([ctx.now, ctx.next], dim=-2)  # ([S,] 2*B, ctx); K samples each
+        actions, log_prob = self.actor(states, self._normal(2 * batch * k, act_dim), repeats=k)
         actions, log_prob = actions.unflatten(-2, (2, batch, k)), log_prob.unflatten(-1, (2, batch, k))
         (now, nxt), (lp_now, lp_next) = actions.unbind(-4), log_prob.unbind(-3)
         scale, offset = self.actor.scale, self.actor.offset

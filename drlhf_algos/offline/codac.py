@@ -69,8 +69,8 @@ class CODAC(ContinuousActorCritic):
     def _lone(self, seed: int, s: int):
         return CODAC(*self._shape, self.config, seed, self._ranges[s] if self._ranges else None, self.device)
 
-    def _z(self, critic, rows: torch.Tensor, taus: torch.Tensor) -> torch.Tensor:
-        return self._by_seed(critic(rows, self._per_member(taus)))  # ([S,] E, rows, N)
+    def _z(self, critic, rows: torch.Tensor, taus: torch.Tensor, repeats: int = 1) -> torch.Tensor:
+        return self._by_seed(critic(rows, self._per_member(taus), repeats))  # ([S,] E, rows, N)
 
     def critic_losses(self, batch: TransitionBatch, ctx: Contexts, samples: PolicySamples):
         cfg, n_data, members = self.config, batch.rewards.shape[-1], self._members
@@ -85,7 +85,7 @@ class CODAC(ContinuousActorCritic):
         # Two calls, not one on concatenated rows: activations stay under 32 MB, glibc's largest mmap threshold,
         # above which every update page-faults its buffers in afresh (measured several times slower per element).
         z_data = self._z(self.critic, self.critic_inputs(ctx.now, batch.actions), torch.cat([taus, xi], dim=-1))
-        z_ood = self._z(self.critic, self.critic_inputs(ctx.now, samples.ood_actions), xi.repeat_interleave(n_ood, -2))
+        z_ood = self._z(self.critic, self.critic_inputs(ctx.now, samples.ood_actions), xi, repeats=n_ood)
         shape = z_data[..., :-1].shape  # ([S,] E, B, N)
         n_members = shape[members]
         td_loss = n_members * quantile_huber_loss(

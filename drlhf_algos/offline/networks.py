@@ -124,18 +124,23 @@ class QuantileEnsemble(nn.Module):
         self.head = _ensemble_stack(n_members, [*hidden, out_dim], layer_norm, last_activation=False)
         self.register_buffer("cosine_freqs", math.pi * torch.arange(N_COSINES, dtype=torch.float32))
 
-    def forward(self, x: torch.Tensor, taus: torch.Tensor) -> torch.Tensor:
+    def forward(self, x: torch.Tensor, taus: torch.Tensor, repeats: int = 1) -> torch.Tensor:
         """x (B, in_dim) and taus (B, N) shared by every member, or (E, B, in_dim) and (E, B, N) one per member
-        -> quantiles (E, B, N, out_dim); out_dim is squeezed when it is 1."""
-        batch, n_taus = taus.shape[-2:]
-        assert x.shape[:-1] == taus.shape[:-1], f"x has rows {tuple(x.shape[:-1])}, taus {tuple(taus.shape[:-1])}"
+        -> quantiles (E, B, N, out_dim); out_dim is squeezed when it is 1. ``repeats`` r: each row of taus serves
+        r consecutive rows of x (B*r of them), its cosine embedding computed once."""
+        rows, n_taus = taus.shape[-2:]
+        expected = (*taus.shape[:-2], rows * repeats)
+        assert x.shape[:-1] == expected, f"x has rows {tuple(x.shape[:-1])}, taus {tuple(taus.shape[:-1])} x {repeats}"
         with _matmul_precision(x, self.bf16):
-            return self._forward(x, taus, batch, n_taus).float()
+            return self._forward(x, taus, rows, n_taus, repeats).float()
 
-    def _forward(self, x: torch.Tensor, taus: torch.Tensor, batch: int, n_taus: int) -> torch.Tensor:
+    def _forward(self, x: torch.Tensor, taus: torch.Tensor, rows: int, n_taus: int, repeats: int) -> torch.Tensor:
         state = self.base(x)  # (E, B, H)
         cosines = torch.cos(taus.reshape(*taus.shape[:-2], -1, 1) * self.cosine_freqs)  # ([E,] B*N, 64)
-        tau = self.tau_embed(cosines).view(self.n_members, batch, n_taus, -1)  # (E, B, N, H)
+        tau = self.tau_embed(cosines).view(self.n_members, rows, n_taus, -1)  # (E, B, N, H)
+        if repeats > 1:
+            tau = tau.repeat_interleave(repeats, dim=1)
+        batch = rows * repeats
         merged = (state.unsqueeze(2) * tau).view(self.n_members, batch * n_taus, -1)  # (E, B*N, H)
         out = self.head(merged).view(self.n_members, batch, n_taus, self.out_dim)
         return out.squeeze(-1) if self.out_dim == 1 else out
@@ -177,13 +182,18 @@ class TanhGaussianActor(nn.Module):
         base = Normal(mean, log_std.clamp(-5.0, 2.0).exp())
         return TransformedDistribution(base, [TanhTransform(cache_size=1)])
 
-    def forward(self, obs: torch.Tensor, noise: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
-        """A reparameterised sample and its log-probability: ([S,] B, act_dim), ([S,] B).
+    def forward(
+        self, obs: torch.Tensor, noise: torch.Tensor | None = None, repeats: int = 1
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """A reparameterised sample and its log-probability: ([S,] B * repeats, act_dim), ([S,] B * repeats).
 
         ``noise``: the standard-normal draws (default: from torch's global generator, as ``distribution(obs)
-        .rsample()`` draws them). The sample and log-probability are ``distribution``'s, op for op (so the same
-        to the bit), without the distribution objects and their argument checks."""
+        .rsample()`` draws them). ``repeats``: samples per state, in the rows ``obs.repeat_interleave(repeats)``
+        would give, with the network run once per state. The sample and log-probability are ``distribution``'s,
+        op for op (so the same to the bit), without the distribution objects and their argument checks."""
         mean, log_std = self._mean_and_log_std(obs)
+        if repeats > 1:
+            mean, log_std = mean.repeat_interleave(repeats, dim=-2), log_std.repeat_interleave(repeats, dim=-2)
         std = log_std.clamp(-5.0, 2.0).exp()
         if noise is None:
             noise = torch.empty_like(mean).normal_()

@@ -18,7 +18,8 @@ from drlhf_algos.offline import (
     train_population,
 )
 from drlhf_algos.offline.codac import CODAC
-from drlhf_algos.offline.networks import TanhGaussianActor
+from drlhf_algos.offline.losses import quantile_huber_loss
+from drlhf_algos.offline.networks import QuantileEnsemble, TanhGaussianActor
 
 SEEDS = (3, 11, 5)
 SMALL = dict(hidden=(32, 32))
@@ -144,3 +145,28 @@ def test_actor_sample_and_log_prob_are_the_distributions_to_the_bit():
     assert torch.equal(action, ref_action) and torch.equal(log_prob, ref_log_prob)
     for got, want in zip(ours, (p.grad for p in actor.parameters()), strict=True):
         assert torch.equal(got, want)
+
+
+def test_quantile_huber_loss_kept_seed_dims_are_each_seeds_own_mean():
+    """A population's TD loss is each seed's mean over its members' batch, fractions and targets (CODAC's
+    reduction), not a mean over seeds (1/S) nor a sum over fractions (x N)."""
+    torch.manual_seed(0)
+    pred, target, taus = torch.randn(3, 2, 5, 4), torch.randn(3, 2, 5, 6), torch.rand(3, 2, 5, 4)
+    kept = quantile_huber_loss(pred, target, taus, keep=1)
+    alone = torch.stack([quantile_huber_loss(p, t, u) for p, t, u in zip(pred, target, taus, strict=True)])
+    torch.testing.assert_close(kept, alone)
+    doubled = quantile_huber_loss(pred.repeat(1, 1, 1, 2), target, taus.repeat(1, 1, 1, 2), keep=1)
+    torch.testing.assert_close(doubled, kept)  # N fractions twice over: the same loss
+
+
+def test_shared_fractions_and_repeated_actor_states_equal_the_repeated_rows():
+    """Computing the fractions' embedding (and the actor's network) once per state and repeating it is the same
+    function as repeating the rows first: only the FLOPs differ."""
+    torch.manual_seed(0)
+    critic = QuantileEnsemble(2, 5, 1, (16, 16), layer_norm=True)
+    x, xi = torch.randn(12, 5), torch.rand(4, 1)
+    torch.testing.assert_close(critic(x, xi, repeats=3), critic(x, xi.repeat_interleave(3, dim=0)))
+    actor = TanhGaussianActor(3, 2, (16, 16), [-1.0, -1.0], [1.0, 1.0])
+    obs, noise = torch.randn(4, 3), torch.randn(12, 2)
+    for got, want in zip(actor(obs, noise, repeats=3), actor(obs.repeat_interleave(3, dim=0), noise), strict=True):
+        torch.testing.assert_close(got, want)
