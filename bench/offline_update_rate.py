@@ -11,16 +11,16 @@ The peer (``corl_style.py``) is the straightforward PyTorch layout of CORL's ``c
 ``nn.Module`` per critic, called once per critic and per action source. Ours run all members and all action sources
 through one batched pass; ``compiled`` is ours with ``compile=True`` (``torch.compile`` of the loss computations,
 forward and backward). The first compiled update includes compilation: its seconds and the break-even number of
-updates (compilation / time saved per update) are printed. ``population xS`` (discrete learners; ``--population``,
-default 4) trains S seeds as one batched population (``train_population``); its rate counts seed-updates per second,
-so it compares per seed with the others. Runs alternate (ours, compiled, peer, ...) so load changes on a shared
-machine hit all alike; medians are printed, then ratios against the peer. For ours (eager) and the peer, the update's
-matrix products are recorded and replayed alone (``matmul_floor``): no layout of the same products runs faster at
-fp32, so the peer's time over the smaller of the two floors is the ceiling of any speed-up.
+updates (compilation / time saved per update) are printed (``--no-compile`` leaves it out). ``population xS``
+(``--population``, default 4 and 8) trains S seeds as one batched population (``train_population``); its rate counts
+seed-updates per second, so it compares per seed with the others. Runs alternate (ours, compiled, peer, ...) so
+load changes on a shared machine hit all alike; medians are printed, then ratios against the peer. For ours (eager)
+and the peer, the update's matrix products are recorded and replayed alone (``matmul_floor``): no layout of the same
+products runs faster at fp32, so the peer's time over the smaller of the two floors is the ceiling of any speed-up.
 
 Run: ``python bench/offline_update_rate.py --shape quick [--seconds 4] [--rounds 3]
-[--learners cql codac dcql dcodac] [--bf16] [--population 4]``. d3rlpy's CQL is measured too if importable
-(continuous CQL only).
+[--learners cql codac dcql dcodac] [--bf16] [--population 4 8] [--no-compile]``. d3rlpy's CQL is measured too if
+importable (continuous CQL only).
 """
 
 from __future__ import annotations
@@ -173,7 +173,7 @@ def matmul_peak(dtype=torch.float32, size: int = 2048, repeats: int = 10) -> flo
     return 2 * size**3 / best
 
 
-def _contenders(name: str, s: Shapes, rng, bf16: bool, population: int) -> tuple[dict, list]:
+def _contenders(name: str, s: Shapes, rng, bf16: bool, populations, compile_too: bool = True) -> tuple[dict, list]:
     discrete = name.startswith("d")
     data, rewards, batches = _batches(rng, s, discrete)
     shape = dict(hidden=s.hidden, n_sampled_actions=s.k)
@@ -193,8 +193,11 @@ def _contenders(name: str, s: Shapes, rng, bf16: bool, population: int) -> tuple
         out["eager bf16"] = make_learner(dataclasses.replace(config, bf16_matmuls=True), data, rewards)
     peer_shapes = dataclasses.replace(s, obs=DISCRETE_OBS) if discrete else s
     out["CORL-style"] = PEERS[name](peer_shapes)
-    out["compiled"] = make_learner(dataclasses.replace(config, compile=True), data, rewards)
-    if discrete and population > 1:
+    if compile_too:
+        out["compiled"] = make_learner(dataclasses.replace(config, compile=True), data, rewards)
+    else:
+        del out["compiled"]
+    for population in (p for p in populations if p > 1):
         out[f"population x{population}"] = make_learner(config, data, rewards, seed=tuple(range(population)))
     return out, batches
 
@@ -210,7 +213,7 @@ def _population_stepper(learner, batches):
 
 
 def _measure(name: str, s: Shapes, args, rng) -> dict:
-    contenders, batches = _contenders(name, s, rng, args.bf16, args.population)
+    contenders, batches = _contenders(name, s, rng, args.bf16, args.population, not args.no_compile)
     steps = {
         label: (_population_stepper if label.startswith("population") else _stepper)(learner, batches)
         for label, learner in contenders.items()
@@ -218,7 +221,8 @@ def _measure(name: str, s: Shapes, args, rng) -> dict:
     if name == "cql" and (d3 := _d3rlpy_cql(rng, s)) is not None:
         steps["d3rlpy"] = d3
     start = time.perf_counter()
-    steps["compiled"]()  # compilation (or a cache hit) happens here
+    if "compiled" in steps:
+        steps["compiled"]()  # compilation (or a cache hit) happens here
     compile_s = time.perf_counter() - start
     flops = {label: _flops(step) for label, step in steps.items() if label in ("eager", "CORL-style")}
     floors = {label: matmul_floor(step) for label, step in steps.items() if label in ("eager", "CORL-style")}
@@ -237,9 +241,8 @@ def main():
     parser.add_argument("--rounds", type=int, default=3, help="alternating rounds of all contenders")
     parser.add_argument("--learners", nargs="+", choices=sorted(PEERS), default=["cql", "codac", "dcql", "dcodac"])
     parser.add_argument("--bf16", action="store_true", help="also time the opt-in bf16 matmuls")
-    parser.add_argument(
-        "--population", type=int, default=4, help="seeds per population for the discrete learners (1: none)"
-    )
+    parser.add_argument("--population", type=int, nargs="+", default=[4, 8], help="seeds per population (1: none)")
+    parser.add_argument("--no-compile", action="store_true", help="leave the compiled update out")
     args = parser.parse_args()
     s = Shapes(**SHAPES[args.shape])
     torch.set_num_threads(1)
@@ -271,11 +274,15 @@ def _report(name: str, r: dict, peak: float) -> None:
         rounds = ", ".join(f"{x:.1f}" for x in r["rates"][label])
         print(f"{name:7s} {label:11s} {rate:7.1f} upd/s  (rounds: {rounds}){extra}")
     m = r["median"]
-    saved = 1 / m["eager"] - 1 / m["compiled"]
-    even = f"{r['compile_s'] / saved:.0f} updates" if saved > 0 else "never (compiled is not faster)"
     ceiling = 1 / (min(r["floors"].values()) * m["CORL-style"])
     print(f"{name:7s} ceiling at fp32: an update that is only these matmuls runs {ceiling:.2f}x the CORL-style loop")
-    print(f"{name:7s} first compiled update (compilation) {r['compile_s']:.1f} s; break-even after {even}", flush=True)
+    print(f"{name:7s} eager at {m['eager'] / m['CORL-style'] / ceiling:.0%} of that ceiling", flush=True)
+    if "compiled" in m:
+        saved = 1 / m["eager"] - 1 / m["compiled"]
+        even = f"{r['compile_s'] / saved:.0f} updates" if saved > 0 else "never (compiled is not faster)"
+        print(
+            f"{name:7s} first compiled update (compilation) {r['compile_s']:.1f} s; break-even after {even}", flush=True
+        )
 
 
 if __name__ == "__main__":
