@@ -36,6 +36,7 @@ from drlhf_algos.offline import (
     train,
     train_population,
 )
+from drlhf_algos.offline.config import resolve_device
 from drlhf_algos.preferences import PreferenceData
 from drlhf_algos.reward import (
     BradleyTerryConfig,
@@ -182,11 +183,12 @@ def offline_dataset(data: PreferenceData, watch: Stopwatch | None = None) -> Off
         )
 
 
-def build_learner(config, dataset: OfflineDataset, source: RewardSource, seed: int, action_space=None, watch=None):
-    """The offline learner of ``config`` (CQL or CODAC); ``action_space`` bounds continuous actions."""
+def build_learner(config, dataset: OfflineDataset, source, seed, action_space=None, watch=None, device: str = "cpu"):
+    """The offline learner of ``config`` (CQL or CODAC) on ``device`` (a ``train.device`` setting);
+    ``action_space`` bounds continuous actions. A list of seeds (and one source per seed) gives a population."""
     bounds = {} if action_space is None else {"action_low": action_space.low, "action_high": action_space.high}
     with _timed(watch, "learner"):
-        return make_learner(config, dataset, source, seed=seed, **bounds)
+        return make_learner(config, dataset, source, seed=seed, device=resolve_device(device), **bounds)
 
 
 def train_learner(learner, dataset, source, schedule: TrainConfig, seed: int, run_dir=None, on_update=None, watch=None):
@@ -249,7 +251,7 @@ def run_pipeline(
         rewards = normalise(relabel_rewards(model, data, watch), config, model, watch)
     dataset = offline_dataset(data, watch)
     action_space = _action_space(data, env_factory, action_space)
-    learner = build_learner(config.offline, dataset, rewards.source, seed, action_space, watch)
+    learner = build_learner(config.offline, dataset, rewards.source, seed, action_space, watch, config.train.device)
 
     def acting():
         return acting_policy(learner, rewards, data.num_actions, config.offline)
@@ -304,7 +306,7 @@ def run_population(
     dataset = offline_dataset(data, shared)
     action_space = _action_space(data, env_factory, action_space)
     sources = [stage.source for stage in stages]
-    population = build_learner(config.offline, dataset, sources, list(seeds), action_space, shared)
+    population = build_learner(config.offline, dataset, sources, list(seeds), action_space, shared, config.train.device)
 
     def acting(s: int):
         return lambda: acting_policy(population.member(s), stages[s], data.num_actions, config.offline)

@@ -159,8 +159,6 @@ def train_population(
     seeds = getattr(learner, "seeds", None)
     if seeds is None:
         raise ValueError("train_population needs a learner built with a sequence of seeds; use train for one seed")
-    if learner.device.type != "cpu":
-        raise ValueError("a population trains on CPU only: its seeds' generators are checkpointed as CPU states")
     sources = per_seed_sources(rewards, len(seeds))
     for s, source in zip(seeds, sources, strict=True):
         if len(source.expected) != len(dataset):
@@ -179,7 +177,8 @@ def train_population(
         for rng, source in zip(rngs, sources, strict=True):
             indices = dataset.sample_indices(config.batch_size, rng)
             batches.append(dataset.batch(indices, source(indices, rng)))
-        metrics = learner.update(TransitionBatch(*(torch.stack(field) for field in zip(*batches, strict=True))))
+        stacked = TransitionBatch(*(torch.stack(field) for field in zip(*batches, strict=True)))
+        metrics = learner.update(stacked.to(learner.device))
         step += 1
         bad = [
             f"{name} of seed {seed}"
@@ -196,7 +195,10 @@ def train_population(
         if paths is not None and (step % config.checkpoint_every == 0 or step == config.n_updates):
             for s, (path, rng) in enumerate(zip(paths, rngs, strict=True)):
                 lone_state, generator_state = learner.member_state(s)
-                _write_checkpoint(path, step, lone_state, generator_state, rng)
+                if learner.device.type == "cuda":  # a lone CUDA run draws from its device's generator
+                    _write_checkpoint(path, step, lone_state, torch.get_rng_state(), rng, _cuda_states(generator_state))
+                else:
+                    _write_checkpoint(path, step, lone_state, generator_state, rng)
         if progress is not None:
             progress.update(1)
     if progress is not None:
@@ -215,11 +217,15 @@ def _resume_population(learner, paths: list[Path], rngs: list[np.random.Generato
         missing = [str(p) for p, f in zip(paths, found, strict=True) if not f]
         raise ValueError(f"some seeds of the population have checkpoints and some not (missing: {', '.join(missing)})")
     states = [load_checked(path, map_location="cpu", required=False) for path in paths]
+    device = learner.device
     steps = {int(state["step"]) for state in states}
     if len(steps) > 1:
         listing = ", ".join(f"{p}: {int(st['step'])}" for p, st in zip(paths, states, strict=True))
         raise ValueError(f"the population's checkpoints are at different steps ({listing})")
-    learner.load_member_states([state["learner"] for state in states], [state["torch_rng"] for state in states])
+    generators = [
+        state["cuda_rng"][device.index or 0] if device.type == "cuda" else state["torch_rng"] for state in states
+    ]
+    learner.load_member_states([_to(state["learner"], device) for state in states], generators)
     for state, rng in zip(states, rngs, strict=True):
         _restore_rng(rng, state["numpy_rng"])
     return steps.pop()
@@ -231,3 +237,20 @@ def _progress(config: TrainConfig, start: int):
     from tqdm.auto import tqdm
 
     return tqdm(total=config.n_updates, initial=start, desc="offline updates", leave=False)
+
+
+def _cuda_states(generator_state: torch.Tensor) -> list[torch.Tensor]:
+    """A population member's CUDA generator state as a lone run's ``cuda_rng`` (every device; the learner's is the
+    current one, the others as they are)."""
+    states = torch.cuda.get_rng_state_all()
+    states[torch.cuda.current_device()] = generator_state
+    return states
+
+
+def _to(state, device: torch.device):
+    """A (nested) state dict's tensors on ``device``."""
+    if isinstance(state, dict):
+        return {k: _to(v, device) for k, v in state.items()}
+    if isinstance(state, list):
+        return [_to(v, device) for v in state]
+    return state.to(device) if isinstance(state, torch.Tensor) else state
