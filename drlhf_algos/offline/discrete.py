@@ -288,15 +288,14 @@ class DiscreteCODAC(_DiscreteLearner):
         index = batch.actions.reshape(-1, 1, n_data, 1, 1).expand(n_seeds, members, n_data, z.shape[3], 1)
         z_data = z.gather(-1, index).squeeze(-1)  # (S, E, B, N + 1)
         shape = (n_seeds, members, n_data)
-        td_loss = torch.stack(  # per seed: Eq. 12's mean over batch and fractions, summed over members
-            [
-                members * quantile_huber_loss(pred, tgt, tau, cfg.kappa)
-                for pred, tgt, tau in zip(
-                    z_data[..., :-1],
-                    target.view(-1, 1, n_data, target.shape[-1]).expand(*shape, -1),
-                    taus.view(-1, 1, n_data, cfg.n_quantiles).expand(*shape, -1),
-                    strict=True,
-                )
-            ]
+        td_loss = (
+            members
+            * quantile_huber_loss(  # per seed: Eq. 12's mean over batch and fractions, x members
+                z_data[..., :-1],
+                target.view(-1, 1, n_data, target.shape[-1]).expand(*shape, -1),
+                taus.view(-1, 1, n_data, cfg.n_quantiles).expand(*shape, -1),
+                cfg.kappa,
+                keep=1,
+            )
         )
         return td_loss, conservative_penalty(z[..., -1, :], z_data[..., -1], cfg.temperature)
