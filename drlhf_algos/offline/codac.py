@@ -70,7 +70,7 @@ class CODAC(ContinuousActorCritic):
         return CODAC(*self._shape, self.config, seed, self._ranges[s] if self._ranges else None, self.device)
 
     def _z(self, critic, rows: torch.Tensor, taus: torch.Tensor, repeats: int = 1) -> torch.Tensor:
-        return self._by_seed(critic(rows, self._per_member(taus), repeats))  # ([S,] E, rows, N)
+        return self._by_seed(critic(rows, taus, repeats))  # ([S,] E, rows, N); a seed's taus serve its members
 
     def critic_losses(self, batch: TransitionBatch, ctx: Contexts, samples: PolicySamples):
         cfg, n_data, members = self.config, batch.rewards.shape[-1], self._members

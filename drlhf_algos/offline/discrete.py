@@ -274,8 +274,8 @@ class DiscreteCODAC(_DiscreteLearner):
             select_taus = self._uniform(n_data, cfg.n_quantiles)
             if cfg.objective == "cvar":
                 select_taus = cfg.cvar_alpha * select_taus  # IQN's CVaR fractions (losses.cvar_fractions)
-            z_select = self._by_seed(self.target_critic(nxt, self._per_member(select_taus)))  # (S, E, B, N, A)
-            target_taus = self._per_member(self._uniform(n_data, cfg.n_target_quantiles))
+            z_select = self._by_seed(self.target_critic(nxt, select_taus))  # (S, E, B, N, A)
+            target_taus = self._uniform(n_data, cfg.n_target_quantiles)
             z_next = self._by_seed(self.target_critic(nxt, target_taus)).amin(1)  # (S, B, M, A)
             best = self._target_actions(z_select.amin(1), next_q)  # ([S,] B)
             index = best.reshape(-1, n_data, 1, 1).expand(*z_next.shape[:-1], 1)
@@ -283,7 +283,7 @@ class DiscreteCODAC(_DiscreteLearner):
             target = batch.rewards.unsqueeze(-1) + cfg.gamma * (1 - batch.terminals).unsqueeze(-1) * z_next
         taus = self._uniform(n_data, cfg.n_quantiles)
         ood_taus = self._uniform(n_data, 1)
-        z = self._by_seed(self.critic(now, self._per_member(torch.cat([taus, ood_taus], dim=-1))))  # (S,E,B,N+1,A)
+        z = self._by_seed(self.critic(now, torch.cat([taus, ood_taus], dim=-1)))  # (S,E,B,N+1,A)
         n_seeds, members = z.shape[:2]
         index = batch.actions.reshape(-1, 1, n_data, 1, 1).expand(n_seeds, members, n_data, z.shape[3], 1)
         z_data = z.gather(-1, index).squeeze(-1)  # (S, E, B, N + 1)

@@ -126,17 +126,22 @@ class QuantileEnsemble(nn.Module):
 
     def forward(self, x: torch.Tensor, taus: torch.Tensor, repeats: int = 1) -> torch.Tensor:
         """x (B, in_dim) and taus (B, N) shared by every member, or (E, B, in_dim) and (E, B, N) one per member
-        -> quantiles (E, B, N, out_dim); out_dim is squeezed when it is 1. ``repeats`` r: each row of taus serves
-        r consecutive rows of x (B*r of them), its cosine embedding computed once."""
+        -> quantiles (E, B, N, out_dim); out_dim is squeezed when it is 1. Taus (G, B, N) with G dividing E serve
+        E/G consecutive members each (a population's seeds), their cosines computed once per group. ``repeats`` r:
+        each row of taus serves r consecutive rows of x (B*r of them), its cosine embedding computed once."""
         rows, n_taus = taus.shape[-2:]
-        expected = (*taus.shape[:-2], rows * repeats)
-        assert x.shape[:-1] == expected, f"x has rows {tuple(x.shape[:-1])}, taus {tuple(taus.shape[:-1])} x {repeats}"
+        grouped = x.dim() == 3 and taus.dim() == 3 and x.shape[0] % taus.shape[0] == 0
+        assert x.shape[-2] == rows * repeats and (x.dim() == taus.dim() == 2 or grouped), (
+            f"x has rows {tuple(x.shape[:-1])}, taus {tuple(taus.shape[:-1])} x {repeats}"
+        )
         with _matmul_precision(x, self.bf16):
             return self._forward(x, taus, rows, n_taus, repeats).float()
 
     def _forward(self, x: torch.Tensor, taus: torch.Tensor, rows: int, n_taus: int, repeats: int) -> torch.Tensor:
         state = self.base(x)  # (E, B, H)
-        cosines = torch.cos(taus.reshape(*taus.shape[:-2], -1, 1) * self.cosine_freqs)  # ([E,] B*N, 64)
+        cosines = torch.cos(taus.reshape(*taus.shape[:-2], -1, 1) * self.cosine_freqs)  # ([G,] B*N, 64)
+        if taus.dim() == 3 and taus.shape[0] != self.n_members:  # one group of members per row of taus
+            cosines = cosines.repeat_interleave(self.n_members // taus.shape[0], dim=0)
         tau = self.tau_embed(cosines).view(self.n_members, rows, n_taus, -1)  # (E, B, N, H)
         if repeats > 1:
             tau = tau.repeat_interleave(repeats, dim=1)
