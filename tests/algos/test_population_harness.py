@@ -66,9 +66,11 @@ def test_a_population_of_seeds_gives_each_seed_its_lone_result(env, method, mina
         np.testing.assert_allclose(a["episode_rewards"], b["episode_rewards"], atol=1e-3, rtol=1e-4)
         np.testing.assert_array_equal(a["episode_violations"], b["episode_violations"])
         assert a["extra"]["curve"]["update"] == b["extra"]["curve"]["update"]
+        # rounding differences of ~1e-7 per update grow over training: measured up to 4e-5 after the micro
+        # preset's 40 updates (PointMaze, static CVaR); a mis-wired seed or draw is off by >1e-2 after one update
         ours, theirs = (_policy_weights(tmp_path / d / a["key"]) for d in ("together", "alone"))
         for name, value in theirs.items():
-            torch.testing.assert_close(ours[name], value, atol=1e-5, rtol=0, msg=name)
+            torch.testing.assert_close(ours[name], value, atol=2e-4, rtol=0, msg=lambda m, name=name: f"{name}: {m}")
     walls = [
         json.loads((tmp_path / "together" / r["key"] / "result.json").read_text())["wall_time_s"] for r in together
     ]
