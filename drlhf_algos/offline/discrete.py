@@ -10,8 +10,7 @@ batch is row s of a (S, B, ...) batch, the losses are summed over seeds (so each
 alone; Adam and Polyak averaging are elementwise), and its random numbers come from its own generator in the order
 a lone run draws them. Small discrete networks are bound by per-op overhead, so S seeds cost much less than S
 updates (``bench/offline_update_rate.py``). ``member(s)`` returns seed s as a lone learner. The continuous learners
-are not vectorised this way: at their shapes an update is bound by FLOPs, and stacking seeds saved nothing
-(measured with a compiled re-implementation; see the bench's docstring).
+have populations of the same layout (``actor_critic``); the state helpers are in ``population``.
 """
 
 from __future__ import annotations
@@ -28,6 +27,10 @@ from .data import TransitionBatch
 from .losses import conservative_penalty, next_threshold, quantile_huber_loss
 from .multipliers import LagrangeMultiplier
 from .networks import EnsembleMLP, QuantileEnsemble, adam, compiled, soft_update_
+from .population import SHARED as _SHARED
+from .population import per_seed_ranges as _per_seed_ranges
+from .population import stack as _stack
+from .population import take as _take
 from .static_cvar import ThresholdScaler, tie_broken_score
 
 
@@ -162,34 +165,6 @@ class _DiscreteLearner:
         raise NotImplementedError
 
 
-def _take(state, index):
-    """The slice ``index`` of every tensor in a (nested) state dict that carries a seed or member dimension."""
-    if isinstance(state, dict):
-        return {k: v if k in _SHARED else _take(v, index) for k, v in state.items()}
-    if isinstance(state, list):
-        return [_take(v, index) for v in state]
-    if isinstance(state, torch.Tensor) and state.dim() > 0:
-        return state[index].clone()
-    return state
-
-
-def _stack(parts: list):
-    """Inverse of ``_take``: lone states joined along the member dimension (tensors with one) or stacked into a seed
-    dimension (a lone learner's scalars, e.g. its Lagrange multiplier)."""
-    first = parts[0]
-    if isinstance(first, dict):
-        return {k: v if k in _SHARED else _stack([p[k] for p in parts]) for k, v in first.items()}
-    if isinstance(first, list):
-        return [_stack(list(group)) for group in zip(*parts, strict=True)]
-    if isinstance(first, torch.Tensor):
-        return torch.cat(parts) if first.dim() > 0 else torch.stack(parts)
-    return first
-
-
-# Entries without a seed or member dimension: the IQN cosine frequencies, Adam's step counts and hyperparameters.
-_SHARED = frozenset({"cosine_freqs", "step", "param_groups"})
-
-
 def _seeds_and_init(seed, build) -> tuple[torch.nn.Module, tuple[int, ...] | None]:
     """One critic built under ``torch.manual_seed(seed)``; for several seeds, their critics stacked member-wise, so
     that each seed starts from exactly the weights it would start from alone."""
@@ -299,8 +274,8 @@ class DiscreteCODAC(_DiscreteLearner):
             select_taus = self._uniform(n_data, cfg.n_quantiles)
             if cfg.objective == "cvar":
                 select_taus = cfg.cvar_alpha * select_taus  # IQN's CVaR fractions (losses.cvar_fractions)
-            z_select = self._by_seed(self.target_critic(nxt, self._per_member(select_taus)))  # (S, E, B, N, A)
-            target_taus = self._per_member(self._uniform(n_data, cfg.n_target_quantiles))
+            z_select = self._by_seed(self.target_critic(nxt, select_taus))  # (S, E, B, N, A)
+            target_taus = self._uniform(n_data, cfg.n_target_quantiles)
             z_next = self._by_seed(self.target_critic(nxt, target_taus)).amin(1)  # (S, B, M, A)
             best = self._target_actions(z_select.amin(1), next_q)  # ([S,] B)
             index = best.reshape(-1, n_data, 1, 1).expand(*z_next.shape[:-1], 1)
@@ -308,29 +283,19 @@ class DiscreteCODAC(_DiscreteLearner):
             target = batch.rewards.unsqueeze(-1) + cfg.gamma * (1 - batch.terminals).unsqueeze(-1) * z_next
         taus = self._uniform(n_data, cfg.n_quantiles)
         ood_taus = self._uniform(n_data, 1)
-        z = self._by_seed(self.critic(now, self._per_member(torch.cat([taus, ood_taus], dim=-1))))  # (S,E,B,N+1,A)
+        z = self._by_seed(self.critic(now, torch.cat([taus, ood_taus], dim=-1)))  # (S,E,B,N+1,A)
         n_seeds, members = z.shape[:2]
         index = batch.actions.reshape(-1, 1, n_data, 1, 1).expand(n_seeds, members, n_data, z.shape[3], 1)
         z_data = z.gather(-1, index).squeeze(-1)  # (S, E, B, N + 1)
         shape = (n_seeds, members, n_data)
-        td_loss = torch.stack(  # per seed: Eq. 12's mean over batch and fractions, summed over members
-            [
-                members * quantile_huber_loss(pred, tgt, tau, cfg.kappa)
-                for pred, tgt, tau in zip(
-                    z_data[..., :-1],
-                    target.view(-1, 1, n_data, target.shape[-1]).expand(*shape, -1),
-                    taus.view(-1, 1, n_data, cfg.n_quantiles).expand(*shape, -1),
-                    strict=True,
-                )
-            ]
+        td_loss = (
+            members
+            * quantile_huber_loss(  # per seed: Eq. 12's mean over batch and fractions, x members
+                z_data[..., :-1],
+                target.view(-1, 1, n_data, target.shape[-1]).expand(*shape, -1),
+                taus.view(-1, 1, n_data, cfg.n_quantiles).expand(*shape, -1),
+                cfg.kappa,
+                keep=1,
+            )
         )
         return td_loss, conservative_penalty(z[..., -1, :], z_data[..., -1], cfg.temperature)
-
-
-def _per_seed_ranges(threshold_range, n_seeds: int) -> list[tuple[float, float]]:
-    ranges = list(threshold_range)
-    if len(ranges) == 2 and all(isinstance(x, numbers.Real) for x in ranges):
-        return [tuple(map(float, ranges))] * n_seeds  # one range for every seed
-    if len(ranges) != n_seeds:
-        raise ValueError(f"threshold_range gives {len(ranges)} ranges for {n_seeds} seeds")
-    return [tuple(map(float, r)) for r in ranges]

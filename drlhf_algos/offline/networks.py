@@ -16,6 +16,7 @@ from torch import nn
 from torch.distributions import Normal, TanhTransform, TransformedDistribution
 
 N_COSINES = 64  # IQN cosine embedding size (CODAC default)
+_LOG_SQRT_2PI = math.log(math.sqrt(2 * math.pi))
 
 
 class EnsembleLinear(nn.Module):
@@ -123,18 +124,28 @@ class QuantileEnsemble(nn.Module):
         self.head = _ensemble_stack(n_members, [*hidden, out_dim], layer_norm, last_activation=False)
         self.register_buffer("cosine_freqs", math.pi * torch.arange(N_COSINES, dtype=torch.float32))
 
-    def forward(self, x: torch.Tensor, taus: torch.Tensor) -> torch.Tensor:
+    def forward(self, x: torch.Tensor, taus: torch.Tensor, repeats: int = 1) -> torch.Tensor:
         """x (B, in_dim) and taus (B, N) shared by every member, or (E, B, in_dim) and (E, B, N) one per member
-        -> quantiles (E, B, N, out_dim); out_dim is squeezed when it is 1."""
-        batch, n_taus = taus.shape[-2:]
-        assert x.shape[:-1] == taus.shape[:-1], f"x has rows {tuple(x.shape[:-1])}, taus {tuple(taus.shape[:-1])}"
+        -> quantiles (E, B, N, out_dim); out_dim is squeezed when it is 1. Taus (G, B, N) with G dividing E serve
+        E/G consecutive members each (a population's seeds), their cosines computed once per group. ``repeats`` r:
+        each row of taus serves r consecutive rows of x (B*r of them), its cosine embedding computed once."""
+        rows, n_taus = taus.shape[-2:]
+        grouped = x.dim() == 3 and taus.dim() == 3 and x.shape[0] % taus.shape[0] == 0
+        assert x.shape[-2] == rows * repeats and (x.dim() == taus.dim() == 2 or grouped), (
+            f"x has rows {tuple(x.shape[:-1])}, taus {tuple(taus.shape[:-1])} x {repeats}"
+        )
         with _matmul_precision(x, self.bf16):
-            return self._forward(x, taus, batch, n_taus).float()
+            return self._forward(x, taus, rows, n_taus, repeats).float()
 
-    def _forward(self, x: torch.Tensor, taus: torch.Tensor, batch: int, n_taus: int) -> torch.Tensor:
+    def _forward(self, x: torch.Tensor, taus: torch.Tensor, rows: int, n_taus: int, repeats: int) -> torch.Tensor:
         state = self.base(x)  # (E, B, H)
-        cosines = torch.cos(taus.reshape(*taus.shape[:-2], -1, 1) * self.cosine_freqs)  # ([E,] B*N, 64)
-        tau = self.tau_embed(cosines).view(self.n_members, batch, n_taus, -1)  # (E, B, N, H)
+        cosines = torch.cos(taus.reshape(*taus.shape[:-2], -1, 1) * self.cosine_freqs)  # ([G,] B*N, 64)
+        if taus.dim() == 3 and taus.shape[0] != self.n_members:  # one group of members per row of taus
+            cosines = cosines.repeat_interleave(self.n_members // taus.shape[0], dim=0)
+        tau = self.tau_embed(cosines).view(self.n_members, rows, n_taus, -1)  # (E, B, N, H)
+        if repeats > 1:
+            tau = tau.repeat_interleave(repeats, dim=1)
+        batch = rows * repeats
         merged = (state.unsqueeze(2) * tau).view(self.n_members, batch * n_taus, -1)  # (E, B*N, H)
         out = self.head(merged).view(self.n_members, batch, n_taus, self.out_dim)
         return out.squeeze(-1) if self.out_dim == 1 else out
@@ -151,32 +162,51 @@ class TanhGaussianActor(nn.Module):
         low: list[float],
         high: list[float],
         bf16: bool = False,
+        n_members: int = 1,
     ):
+        """``n_members`` > 1: that many independent actors (one per seed of a population), input (S, B, obs_dim);
+        such an actor is never saved (its seeds are, as lone actors), so ``spec`` leaves the count out."""
         super().__init__()
-        self.bf16 = bf16
+        self.bf16, self.n_members = bf16, n_members
         self.spec = dict(
             obs_dim=obs_dim, act_dim=act_dim, hidden=list(hidden), low=list(low), high=list(high), bf16=bf16
         )
-        self.trunk = _ensemble_stack(1, [obs_dim, *hidden], layer_norm=False, last_activation=True)
-        self.mean_and_log_std = EnsembleLinear(1, hidden[-1], 2 * act_dim)
+        self.trunk = _ensemble_stack(n_members, [obs_dim, *hidden], layer_norm=False, last_activation=True)
+        self.mean_and_log_std = EnsembleLinear(n_members, hidden[-1], 2 * act_dim)
         low_t, high_t = torch.tensor(low, dtype=torch.float32), torch.tensor(high, dtype=torch.float32)
         self.register_buffer("scale", (high_t - low_t) / 2)
         self.register_buffer("offset", (high_t + low_t) / 2)
 
     def _mean_and_log_std(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         with _matmul_precision(obs, self.bf16):
-            return self.mean_and_log_std(self.trunk(obs))[0].float().chunk(2, dim=-1)  # (B, act_dim) each
+            out = self.mean_and_log_std(self.trunk(obs))  # (S, B, 2 * act_dim); S = 1 for obs (B, obs_dim)
+            return (out[0] if obs.dim() == 2 else out).float().chunk(2, dim=-1)  # ([S,] B, act_dim) each
 
     def distribution(self, obs: torch.Tensor) -> TransformedDistribution:
         mean, log_std = self._mean_and_log_std(obs)
         base = Normal(mean, log_std.clamp(-5.0, 2.0).exp())
         return TransformedDistribution(base, [TanhTransform(cache_size=1)])
 
-    def forward(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """A reparameterised sample and its log-probability: (B, act_dim), (B,)."""
-        dist = self.distribution(obs)
-        squashed = dist.rsample()
-        log_prob = dist.log_prob(squashed).sum(-1) - torch.log(self.scale).sum()
+    def forward(
+        self, obs: torch.Tensor, noise: torch.Tensor | None = None, repeats: int = 1
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """A reparameterised sample and its log-probability: ([S,] B * repeats, act_dim), ([S,] B * repeats).
+
+        ``noise``: the standard-normal draws (default: from torch's global generator, as ``distribution(obs)
+        .rsample()`` draws them). ``repeats``: samples per state, in the rows ``obs.repeat_interleave(repeats)``
+        would give, with the network run once per state. The sample and log-probability are ``distribution``'s,
+        op for op (so the same to the bit), without the distribution objects and their argument checks."""
+        mean, log_std = self._mean_and_log_std(obs)
+        if repeats > 1:
+            mean, log_std = mean.repeat_interleave(repeats, dim=-2), log_std.repeat_interleave(repeats, dim=-2)
+        std = log_std.clamp(-5.0, 2.0).exp()
+        if noise is None:
+            noise = torch.empty_like(mean).normal_()
+        x = mean + noise * std
+        squashed = torch.tanh(x)  # the ops in distribution's order: autograd sums gradients in creation order
+        log_det = 2.0 * (math.log(2.0) - x - F.softplus(-2.0 * x))  # TanhTransform.log_abs_det_jacobian
+        base = -((x - mean) ** 2) / (2 * std**2) - std.log() - _LOG_SQRT_2PI  # Normal.log_prob
+        log_prob = (-log_det + base).sum(-1) - torch.log(self.scale).sum()
         return squashed * self.scale + self.offset, log_prob
 
     def deterministic(self, obs: torch.Tensor) -> torch.Tensor:
