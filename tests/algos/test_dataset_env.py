@@ -15,15 +15,9 @@ from drlhf_algos.offline.policies import ActorPolicy, DiscreteGreedyPolicy  # no
 DATASET = "risky/gridworld-layout1-tiny-v0"
 
 
-@pytest.fixture(scope="module")
-def minari_root(tmp_path_factory):
-    from risky_envs.datasets.builder import build
-
-    root = tmp_path_factory.mktemp("minari")
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setenv("MINARI_DATASETS_PATH", str(root))
-        build(DATASET)
-    return root
+@pytest.fixture
+def minari_root(tiny_gridworld_root):
+    return tiny_gridworld_root  # built once per session (conftest.py); these tests only read it
 
 
 @pytest.fixture

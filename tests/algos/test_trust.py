@@ -28,16 +28,10 @@ DATASET = "risky/gridworld-layout1-tiny-v0"
 MICRO = ["--dataset", DATASET, "--preset", "micro", "--quiet"]
 
 
-@pytest.fixture(scope="module")
-def built_root(tmp_path_factory):
-    """A Minari root holding the tiny Gridworld dataset, built once from its recipe."""
-    from risky_envs.datasets.builder import build
-
-    root = tmp_path_factory.mktemp("minari")
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setenv("MINARI_DATASETS_PATH", str(root))
-        build(DATASET)
-    return root
+@pytest.fixture
+def built_root(tiny_gridworld_root):
+    """The session's Minari root holding the tiny Gridworld dataset (conftest.py); copied before any change."""
+    return tiny_gridworld_root
 
 
 @pytest.fixture
