@@ -21,7 +21,7 @@ import torch.nn.functional as F
 
 from drlhf_algos import from_minari
 from drlhf_algos.benchmark import RunExtras, RunOutcome
-from field_baselines.policy import Policy
+from field_baselines.policy import Policy, action_space_of
 
 
 @dataclass(frozen=True)
@@ -138,9 +138,7 @@ class CPL:
     def run(self, spec, context) -> RunOutcome:
         config = context.config or self.config(spec.preset)
         data = from_minari(spec.dataset_id)
-        env = context.make_env()
-        space = None if data.num_actions is not None else env.action_space
-        env.close()
+        space = action_space_of(context, data)
         policy, accuracy = train_cpl(pair_segments(data), config, spec.seed, data.num_actions, space)
         result = context.evaluate(policy)
         return RunOutcome.from_evaluation(result, RunExtras(other={"heldout_accuracy": accuracy}))

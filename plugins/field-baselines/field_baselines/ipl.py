@@ -27,6 +27,7 @@ from drlhf_algos import from_minari
 from drlhf_algos.benchmark import RunExtras, RunOutcome
 from field_baselines.cpl import pair_segments
 from field_baselines.iql import IQL, IQLConfig, expectile_loss
+from field_baselines.policy import action_space_of
 
 MAX_WEIGHT = 100.0
 
@@ -122,9 +123,7 @@ class IPL:
     def run(self, spec, context) -> RunOutcome:
         config = context.config or self.config(spec.preset)
         data = from_minari(spec.dataset_id)
-        env = context.make_env()
-        space = None if data.num_actions is not None else env.action_space
-        env.close()
+        space = action_space_of(context, data)
         learner = train_ipl(pair_segments(data), config, spec.seed, data.num_actions, space)
         result = context.evaluate(learner.policy)
         return RunOutcome.from_evaluation(result, RunExtras(other={"final_losses": learner.last_losses}))

@@ -32,7 +32,7 @@ from drlhf_algos.benchmark import RunExtras, RunOutcome
 from drlhf_algos.methods import method_config
 from drlhf_algos.offline import MeanRewards, normalise_rewards
 from drlhf_algos.reward import BradleyTerryConfig, MLPConfig
-from field_baselines.policy import Policy, mlp
+from field_baselines.policy import Policy, action_space_of, mlp
 
 MAX_WEIGHT = 100.0
 """Clip of the exponentiated advantages (the reference's ``jnp.minimum(exp_a, 100.0)``)."""
@@ -197,9 +197,7 @@ class IQLMR:
         model = fit_reward_model(data, config.reward, seed=spec.seed, progress=context.progress)
         labels = relabel(model, data)
         source, normaliser = normalise_rewards(MeanRewards(labels.mean), config.reward_normalisation)
-        env = context.make_env()
-        space = None if data.num_actions is not None else env.action_space
-        env.close()
+        space = action_space_of(context, data)
         learner = train_iql(transitions_of(data, source.expected), config.iql, spec.seed, data.num_actions, space)
         result = context.evaluate(learner.policy)
         other = {"reward_normalisation": normaliser.record(), "final_losses": learner.last_losses}

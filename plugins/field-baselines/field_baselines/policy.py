@@ -11,6 +11,17 @@ from torch import nn
 LOG_STD_RANGE = (-5.0, 2.0)
 
 
+def action_space_of(context, data):
+    """The evaluation env's action space for continuous ``data`` (it bounds the policy), or None for discrete."""
+    if data.num_actions is not None:
+        return None
+    env = context.make_env()
+    try:
+        return env.action_space
+    finally:
+        env.close()
+
+
 def mlp(inputs: int, outputs: int, hidden: tuple[int, ...]) -> nn.Sequential:
     layers, width = [], inputs
     for size in hidden:
