@@ -49,6 +49,7 @@ from drlhf_algos.reward import (
     relabel,
     save_model,
 )
+from drlhf_algos.reward.population import fit_reward_population
 
 __all__ = [
     "EvaluationBudget",
@@ -60,6 +61,7 @@ __all__ = [
     "build_learner",
     "evaluate_policy",
     "fit_reward",
+    "fit_rewards",
     "normalise",
     "offline_dataset",
     "relabel_rewards",
@@ -133,13 +135,43 @@ def fit_reward(data: PreferenceData, config, seed: int, cache: Path | None = Non
     with _timed(watch, "fit_reward"):
         if cache is None:
             return fit_reward_model(data, config, seed=seed, progress=progress)
-        if cache.exists():
-            try:
-                return load_model(cache)
-            except CorruptFileError as err:
-                warnings.warn(f"{err}; fitting the reward model again", stacklevel=2)
+        model = _cached(cache)
+        if model is not None:
+            return model
         save_model(fit_reward_model(data, config, seed=seed, progress=progress), cache)
         return load_model(cache)
+
+
+def _cached(cache: Path | None):
+    if cache is None or not cache.exists():
+        return None
+    try:
+        return load_model(cache)
+    except CorruptFileError as err:
+        warnings.warn(f"{err}; fitting the reward model again", stacklevel=3)
+        return None
+
+
+def fit_rewards(data: PreferenceData, config, seeds: list[int], caches: list[Path | None], watches: list[Stopwatch]):
+    """:func:`fit_reward` for each of ``seeds`` (one cache and stopwatch per seed), the seeds not already cached
+    fitted as one population (:func:`~drlhf_algos.reward.population.fit_reward_population`); its seconds are split
+    evenly over them."""
+    models = []
+    for cache, watch in zip(caches, watches, strict=True):
+        with _timed(watch, "fit_reward"):
+            models.append(_cached(cache))
+    todo = [s for s, model in enumerate(models) if model is None]
+    start = time.perf_counter()
+    fitted = fit_reward_population(data, config, [seeds[s] for s in todo]) if todo else []
+    for s, model in zip(todo, fitted, strict=True):
+        if caches[s] is not None:
+            save_model(model, caches[s])
+            model = load_model(caches[s])
+        models[s] = model
+    share = (time.perf_counter() - start) / max(len(todo), 1)
+    for s in todo:
+        watches[s].seconds["fit_reward"] = watches[s].seconds.get("fit_reward", 0.0) + share
+    return models
 
 
 def relabel_rewards(model, data: PreferenceData, watch: Stopwatch | None = None) -> RewardLabels:
@@ -288,20 +320,21 @@ def run_population(
     progress: bool = False,
 ) -> list[PipelineResult]:
     """:func:`run_pipeline` for each of ``seeds`` (the per-seed arguments are lists, one entry per seed), with the
-    seeds' offline learners trained as one population (``train_population``): each seed's reward model, learner
-    initialisation, batches, random draws, evaluation and checkpoints are those of its lone run, and its numbers
-    equal the lone run's up to float rounding. The population's learner and training seconds are split evenly
-    over the seeds' stopwatches."""
+    seeds' reward models (:func:`fit_rewards`) and offline learners (``train_population``) each trained as one
+    population: each seed's reward model, learner initialisation, batches, random draws, evaluation and checkpoints
+    are those of its lone run, and its numbers equal the lone run's up to float rounding. The populations' seconds
+    are split evenly over the seeds' stopwatches."""
     n = len(seeds)
     reward_caches = reward_caches or [None] * n
     watches = [Stopwatch() for _ in seeds]
-    stages = []
-    for seed, cache, watch in zip(seeds, reward_caches, watches, strict=True):
-        if config.reward is None:
-            stages.append(true_rewards(data))
-        else:
-            model = fit_reward(data, config.reward, seed, cache, progress, watch)
-            stages.append(normalise(relabel_rewards(model, data, watch), config, model, watch))
+    if config.reward is None:
+        stages = [true_rewards(data) for _ in seeds]
+    else:
+        models = fit_rewards(data, config.reward, list(seeds), reward_caches, watches)
+        stages = [
+            normalise(relabel_rewards(model, data, watch), config, model, watch)
+            for model, watch in zip(models, watches, strict=True)
+        ]
     shared = Stopwatch()
     dataset = offline_dataset(data, shared)
     action_space = _action_space(data, env_factory, action_space)
