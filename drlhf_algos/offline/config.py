@@ -20,8 +20,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
-import torch
-
+from drlhf_algos._device import DEVICES, check_device, resolve_device  # noqa: F401 (re-exported)
 from drlhf_algos.config import added_field
 
 Objective = Literal["expectation", "cvar", "static_cvar"]
@@ -180,22 +179,7 @@ class TrainConfig:
 
     def __post_init__(self):
         _check_positive(self, ("n_updates", "batch_size", "checkpoint_every"))
-        if self.device not in DEVICES:
-            raise ValueError(f"train.device must be one of {list(DEVICES)}, got {self.device!r}")
-
-
-DEVICES = ("auto", "cpu", "cuda")
-
-
-def resolve_device(name: str) -> torch.device:
-    """The torch device of a ``device`` setting (``auto``: CUDA if available); ``cuda`` without one is refused."""
-    if name == "auto":
-        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    if name == "cuda" and not torch.cuda.is_available():
-        raise ValueError("train.device is 'cuda' but torch sees no CUDA device (use 'auto' or 'cpu')")
-    if name not in DEVICES:
-        raise ValueError(f"train.device must be one of {list(DEVICES)}, got {name!r}")
-    return torch.device(name)
+        check_device(self.device, "train.device")
 
 
 def _check_positive(config, names: tuple[str, ...]) -> None:

@@ -121,14 +121,17 @@ def prior_concentrations(model: BetaPriorModel, data: PreferenceData, batch_size
     return np.concatenate(alphas), np.concatenate(betas)
 
 
-def fit_beta_prior(data: PreferenceData, config: BetaPriorConfig = BetaPriorConfig(), seed: int = 0, items=None):
+def fit_beta_prior(
+    data: PreferenceData, config: BetaPriorConfig = BetaPriorConfig(), seed: int = 0, items=None, device="cpu"
+):
     """Train ``f^Beta`` by maximising the ELBo of Eq. 6 over mini-batches of pairs.
 
     ``items`` ``(index, n)`` (:func:`~drlhf_algos.reward.items.map_items`) makes the KL count once per item rather
     than once per unique segment, so that the optimum is the conjugate posterior of each item's pooled counts.
+    ``device``: where it is fitted (a torch device); the model is returned on the CPU.
     """
     torch.manual_seed(seed)
-    model = BetaPriorModel(config, data.obs_dim, data.act_dim, data.segment_length)
+    model = BetaPriorModel(config, data.obs_dim, data.act_dim, data.segment_length).to(device)
     sampler = PairSampler(data, config.batch_size, seed)
     pair_items = data.segments.pair_items
     num_segments = data.segments.episodes.shape[0]
@@ -140,14 +143,14 @@ def fit_beta_prior(data: PreferenceData, config: BetaPriorConfig = BetaPriorConf
         rows = sampler.sample_rows()
         items = pair_items[rows]  # (B, 2)
         seg = gather_segments(data, items.T.reshape(-1))  # first segments, then second segments
-        alpha, beta = model.concentrations(seg.observations, seg.actions, seg.mask)
-        label = torch.from_numpy(data.labels[rows].astype(np.float32))
+        alpha, beta = model.concentrations(seg.observations.to(device), seg.actions.to(device), seg.mask.to(device))
+        label = torch.from_numpy(data.labels[rows].astype(np.float32)).to(device)
         wins = torch.cat([label, 1 - label])
-        kl_weight = torch.from_numpy(1.0 / appearances[items.T.reshape(-1)].astype(np.float32))
+        kl_weight = torch.from_numpy(1.0 / appearances[items.T.reshape(-1)].astype(np.float32)).to(device)
         torch.manual_seed(generator_seed + step)  # rsample noise: reproducible per step
         elbo = beta_elbo(alpha, beta, wins, 1 - wins, kl_weight, config.alpha0, config.beta0, config.elbo_samples)
         return -elbo.sum() / len(rows)
 
     model.train()
     model.losses = run_steps(model.parameters(), loss_fn, config.steps, config.learning_rate, config.weight_decay)
-    return model.eval()
+    return model.cpu().eval()

@@ -7,9 +7,11 @@ import dataclasses
 import torch
 from torch.nn import functional as F
 
+from drlhf_algos._device import check_device, resolve_device
+from drlhf_algos.config import added_field
 from drlhf_algos.preferences import PairSampler, PreferenceData, SegmentPairBatch
 from drlhf_algos.reward._training import run_steps
-from drlhf_algos.reward.models import PointRewardModel, RewardModel, segment_returns
+from drlhf_algos.reward.models import PointRewardModel, RewardModel, model_device, segment_returns
 from drlhf_algos.reward.networks import MLPConfig, TransformerConfig
 
 __all__ = ["BradleyTerryConfig", "bradley_terry_loss", "fit_bradley_terry", "pair_returns"]
@@ -31,6 +33,12 @@ class BradleyTerryConfig:
     """AdamW weight decay."""
     discount: float = 1.0
     """gamma of the segment return r(tau) = sum_t gamma^t r_t (Eq. 1); 1 = plain sum."""
+    device: str = added_field("cpu")
+    """Where the model is fitted: ``"cpu"``, ``"cuda"`` or ``"auto"`` (CUDA where torch sees a device); the fitted
+    model is returned on the CPU. Another device rounds and draws differently, so fits are reproducible per device."""
+
+    def __post_init__(self):
+        check_device(self.device, "reward.device")
 
 
 def bradley_terry_loss(returns_1: torch.Tensor, returns_2: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
@@ -40,9 +48,10 @@ def bradley_terry_loss(returns_1: torch.Tensor, returns_2: torch.Tensor, labels:
 
 def pair_returns(model: RewardModel, batch: SegmentPairBatch, discount: float) -> tuple[torch.Tensor, torch.Tensor]:
     """Predicted mean segment returns of both segments of every pair, in one forward pass: ((B,), (B,))."""
-    obs = torch.cat([batch.first.observations, batch.second.observations])
-    act = torch.cat([batch.first.actions, batch.second.actions])
-    mask = torch.cat([batch.first.mask, batch.second.mask])
+    device = model_device(model)
+    obs = torch.cat([batch.first.observations, batch.second.observations]).to(device)
+    act = torch.cat([batch.first.actions, batch.second.actions]).to(device)
+    mask = torch.cat([batch.first.mask, batch.second.mask]).to(device)
     mean, _ = model.predict(obs, act)
     returns = segment_returns(mean, mask, discount)
     return returns[: len(batch.labels)], returns[len(batch.labels) :]
@@ -51,13 +60,14 @@ def pair_returns(model: RewardModel, batch: SegmentPairBatch, discount: float) -
 def fit_bradley_terry(data: PreferenceData, config: BradleyTerryConfig = BradleyTerryConfig(), seed: int = 0):
     """Fit a point reward model to the preference labels by maximum likelihood (Eq. 1)."""
     torch.manual_seed(seed)
-    model = PointRewardModel(config, data.obs_dim, data.act_dim, data.segment_length)
+    device = resolve_device(config.device, "reward.device")
+    model = PointRewardModel(config, data.obs_dim, data.act_dim, data.segment_length).to(device)
     sampler = PairSampler(data, config.batch_size, seed)
 
     def loss_fn(_step):
         batch = sampler.sample()
-        return bradley_terry_loss(*pair_returns(model, batch, config.discount), batch.labels)
+        return bradley_terry_loss(*pair_returns(model, batch, config.discount), batch.labels.to(device))
 
     model.train()
     model.losses = run_steps(model.parameters(), loss_fn, config.steps, config.learning_rate, config.weight_decay)
-    return model.eval()
+    return model.cpu().eval()

@@ -49,12 +49,14 @@ import dataclasses
 import numpy as np
 import torch
 
+from drlhf_algos._device import check_device, resolve_device
+from drlhf_algos.config import added_field
 from drlhf_algos.preferences import PreferenceData, gather_segments
 from drlhf_algos.reward._training import run_steps
 from drlhf_algos.reward.beta_prior import BetaPriorConfig, BetaPriorModel, fit_beta_prior, prior_concentrations
 from drlhf_algos.reward.items import ITEMISATIONS, map_items
 from drlhf_algos.reward.map_update import comparisons_from_labels, eq8_iterations, map_log_strengths
-from drlhf_algos.reward.models import GaussianRewardModel, segment_returns
+from drlhf_algos.reward.models import GaussianRewardModel, model_device, segment_returns
 from drlhf_algos.reward.networks import MLPConfig, TransformerConfig
 from drlhf_algos.reward.scoring import gaussian_crps, gaussian_nll, precondition_spread, return_moments
 
@@ -125,6 +127,10 @@ class DistributionalConfig:
     item_fraction: float = 0.0
     """Share of each batch drawn item by item (items uniformly, then one member), so a trajectory compared once
     weighs as much as one compared a hundred times; the rest are segments drawn uniformly (Eq. 9's sum)."""
+    device: str = added_field("cpu")
+    """Where the model and its Beta prior are fitted: ``"cpu"``, ``"cuda"`` or ``"auto"`` (CUDA where torch sees a
+    device); the fitted models are returned on the CPU. Another device rounds and draws differently, so fits are
+    reproducible per device."""
 
     def __post_init__(self):
         if self.prior not in ("beta", "uniform"):
@@ -137,6 +143,7 @@ class DistributionalConfig:
             raise ValueError(f"loss: expected one of {LOSSES}, got {self.loss!r}")
         if not 0.0 <= self.item_fraction <= 1.0:
             raise ValueError(f"item_fraction: expected a number in [0, 1], got {self.item_fraction!r}")
+        check_device(self.device, "reward.device")
         if self.sigma_init is not None and not self.sigma_init > 0:
             raise ValueError(f"sigma_init: expected a positive number or None, got {self.sigma_init!r}")
 
@@ -152,12 +159,12 @@ def energy_score(model_returns: torch.Tensor, targets: torch.Tensor) -> torch.Te
 @torch.no_grad()
 def sampled_returns(model: GaussianRewardModel, data: PreferenceData, batch_size: int = 256) -> np.ndarray:
     """One draw of every segment's discounted return under ``model`` (the MAP refinement's starting point)."""
-    num_items = data.segments.episodes.shape[0]
+    num_items, device = data.segments.episodes.shape[0], model_device(model)
     out = []
     for begin in range(0, num_items, batch_size):
         seg = gather_segments(data, np.arange(begin, min(begin + batch_size, num_items)))
-        rewards = model.sample(seg.observations, seg.actions, 1)[0]
-        out.append(segment_returns(rewards, seg.mask, model.config.discount).double().numpy())
+        rewards = model.sample(seg.observations.to(device), seg.actions.to(device), 1)[0]
+        out.append(segment_returns(rewards, seg.mask.to(device), model.config.discount).double().cpu().numpy())
     return np.concatenate(out)
 
 
@@ -242,15 +249,16 @@ def fit_distributional(
     """
     if data.num_pairs == 0:
         raise ValueError("data has no preference pairs")
+    device = resolve_device(config.device, "reward.device")
     num_items = data.segments.episodes.shape[0]
     items = map_items(data, config.itemisation, config.item_radius)
     if config.prior == "beta":
-        prior_model = prior_model or fit_beta_prior(data, config.beta_prior, seed, items)
+        prior_model = prior_model or fit_beta_prior(data, config.beta_prior, seed, items, device)
         alpha, beta = prior_concentrations(prior_model, data)
     else:
         alpha, beta = np.ones(num_items), np.ones(num_items)
     torch.manual_seed(seed)
-    model = GaussianRewardModel(config, data.obs_dim, data.act_dim, data.segment_length)
+    model = GaussianRewardModel(config, data.obs_dim, data.act_dim, data.segment_length).to(device)
     rng = np.random.default_rng(seed)
     state = {}
 
@@ -262,7 +270,7 @@ def fit_distributional(
         model.train()
         state["targets"] = torch.from_numpy(
             refined_returns(data, alpha, beta, init, config, rng, items).astype(np.float32)
-        )
+        ).to(device)
 
     if config.loss != "energy":
         refine()
@@ -273,15 +281,16 @@ def fit_distributional(
             refine()
         batch = draw_batch()
         seg = gather_segments(data, batch)
+        obs, act, mask = seg.observations.to(device), seg.actions.to(device), seg.mask.to(device)
         targets = state["targets"][:, batch]
         if config.loss == "energy":
-            rewards = model.sample(seg.observations, seg.actions, config.model_samples)  # (m, B, T) reparameterised
-            return energy_score(segment_returns(rewards, seg.mask, config.discount), targets)
-        mean, std = return_moments(*model.predict(seg.observations, seg.actions), seg.mask, config.discount)
+            rewards = model.sample(obs, act, config.model_samples)  # (m, B, T) reparameterised
+            return energy_score(segment_returns(rewards, mask, config.discount), targets)
+        mean, std = return_moments(*model.predict(obs, act), mask, config.discount)
         std = precondition_spread(std) if config.precondition_sigma else std
         return (gaussian_crps if config.loss == "crps" else gaussian_nll)(mean, std, targets)
 
     model.train()
     model.losses = run_steps(model.parameters(), loss_fn, config.steps, config.learning_rate, config.weight_decay)
     model.prior_alpha, model.prior_beta, model.items = alpha, beta, items
-    return model.eval()
+    return model.cpu().eval()

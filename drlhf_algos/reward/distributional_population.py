@@ -14,6 +14,7 @@ import numpy as np
 import torch
 from torch.nn import functional as F
 
+from drlhf_algos._device import resolve_device
 from drlhf_algos.preferences import PairSampler, PreferenceData, gather_segments
 from drlhf_algos.reward.beta_prior import (
     LOG_CONCENTRATION_RANGE,
@@ -37,6 +38,7 @@ from drlhf_algos.reward.population import (
     SeedStreams,
     batchable,
     population_steps,
+    reseed,
     stack_networks,
     stacked_segments,
     unstack_into,
@@ -51,12 +53,12 @@ def _appearances(data: PreferenceData, items) -> np.ndarray:
     return np.bincount(index[data.segments.pair_items.reshape(-1)], minlength=n)[index]
 
 
-def fit_beta_prior_population(data: PreferenceData, config: BetaPriorConfig, seeds: list[int], items):
+def fit_beta_prior_population(data: PreferenceData, config: BetaPriorConfig, seeds: list[int], items, device="cpu"):
     """:func:`~drlhf_algos.reward.beta_prior.fit_beta_prior` of every seed (with ``items``), as one population."""
-    models = []
+    models, device = [], torch.device(device)
     for seed in seeds:
         torch.manual_seed(seed)
-        models.append(BetaPriorModel(config, data.obs_dim, data.act_dim, data.segment_length))
+        models.append(BetaPriorModel(config, data.obs_dim, data.act_dim, data.segment_length).to(device))
     samplers = [PairSampler(data, config.batch_size, seed) for seed in seeds]
     params = stack_networks([m.network for m in models])
     pair_items, appearances = data.segments.pair_items, _appearances(data, items)
@@ -64,17 +66,17 @@ def fit_beta_prior_population(data: PreferenceData, config: BetaPriorConfig, see
     def loss_fn(step):
         rows = [s.sample_rows() for s in samplers]
         segments = [pair_items[r].T.reshape(-1) for r in rows]  # first segments, then second segments
-        obs, act, mask = stacked_segments([gather_segments(data, s) for s in segments])
+        obs, act, mask = stacked_segments([gather_segments(data, s) for s in segments], device)
         out = grouped_forward(params, config.network, obs, act, training=True)  # (S, 2B, T, 2)
         weights = mask.unsqueeze(-1).to(out.dtype)
         pooled = (out * weights).sum(2) / weights.sum(2).clamp_min(1.0)
         conc = torch.exp(pooled.clamp(*LOG_CONCENTRATION_RANGE)) + config.min_concentration
         losses = []
         for s, seed in enumerate(seeds):
-            label = torch.from_numpy(data.labels[rows[s]].astype(np.float32))
+            label = torch.from_numpy(data.labels[rows[s]].astype(np.float32)).to(device)
             wins = torch.cat([label, 1 - label])
-            kl_weight = torch.from_numpy(1.0 / appearances[segments[s]].astype(np.float32))
-            torch.default_generator.manual_seed(seed + step)  # the lone fit's rsample noise (CPU stream) of this step
+            kl_weight = torch.from_numpy(1.0 / appearances[segments[s]].astype(np.float32)).to(device)
+            reseed(seed + step, device)  # the lone fit's rsample noise of this step
             elbo = beta_elbo(conc[s, :, 0], conc[s, :, 1], wins, 1 - wins, kl_weight, config.alpha0, config.beta0,
                              config.elbo_samples)  # fmt: skip
             losses.append(-elbo.sum() / len(rows[s]))
@@ -84,7 +86,7 @@ def fit_beta_prior_population(data: PreferenceData, config: BetaPriorConfig, see
     unstack_into(params, [m.network for m in models])
     for model, seed_losses in zip(models, losses, strict=True):
         model.losses = seed_losses
-    return [m.eval() for m in models]
+    return [m.cpu().eval() for m in models]
 
 
 def _moments(out: torch.Tensor, scales: torch.Tensor, config: DistributionalConfig):
@@ -99,15 +101,16 @@ def _moments(out: torch.Tensor, scales: torch.Tensor, config: DistributionalConf
 class _Population:
     """The per-seed state of the distributional fits (models, generators, streams, targets) and their refinement."""
 
-    def __init__(self, data, config: DistributionalConfig, seeds, priors, items):
-        self.data, self.config, self.priors, self.items = data, config, priors, items
-        self.models, self.streams = [], SeedStreams()
+    def __init__(self, data, config: DistributionalConfig, seeds, priors, items, device: torch.device):
+        self.data, self.config, self.priors, self.items, self.device = data, config, priors, items, device
+        self.models, self.streams = [], SeedStreams(device)
         for seed in seeds:
             torch.manual_seed(seed)
-            self.models.append(GaussianRewardModel(config, data.obs_dim, data.act_dim, data.segment_length))
+            model = GaussianRewardModel(config, data.obs_dim, data.act_dim, data.segment_length)
+            self.models.append(model.to(device))
             self.streams.start()
         self.params = stack_networks([m.network for m in self.models])
-        self.scales = torch.ones(len(seeds))
+        self.scales = torch.ones(len(seeds), device=device)
         self.rngs = [np.random.default_rng(seed) for seed in seeds]
         num_segments = data.segments.episodes.shape[0]
         self.draws = [_batch_sampler(items, num_segments, config, rng) for rng in self.rngs]
@@ -121,14 +124,15 @@ class _Population:
         num_segments = data.segments.episodes.shape[0]
         for begin in range(0, num_segments, batch_size):
             seg = gather_segments(data, np.arange(begin, min(begin + batch_size, num_segments)))
-            obs, act = (x.expand(n, *x.shape) for x in (seg.observations, seg.actions))
+            obs, act = (x.to(self.device).expand(n, *x.shape) for x in (seg.observations, seg.actions))
             mean, std = _moments(grouped_forward(self.params, self.config.network, obs, act, False), self.scales,
                                  self.config)  # fmt: skip
             for s in range(n):
                 with self.streams.of(s):
-                    eps = torch.randn((1, *mean[s].shape), dtype=mean.dtype)
+                    eps = torch.randn((1, *mean[s].shape), dtype=mean.dtype, device=self.device)
                 rewards = (mean[s] + std[s] * eps)[0]
-                chunks[s].append(segment_returns(rewards, seg.mask, self.config.discount).double().numpy())
+                returns = segment_returns(rewards, seg.mask.to(self.device), self.config.discount)
+                chunks[s].append(returns.double().cpu().numpy())
         return [np.concatenate(c) for c in chunks]
 
     def refine(self) -> None:
@@ -138,7 +142,7 @@ class _Population:
         for s, (alpha, beta) in enumerate(self.priors):
             init = np.stack([inits[d][s] for d in range(draws)])
             refined = refined_returns(self.data, alpha, beta, init, config, self.rngs[s], self.items)
-            self.targets[s] = torch.from_numpy(refined.astype(np.float32))
+            self.targets[s] = torch.from_numpy(refined.astype(np.float32)).to(self.device)
 
     def loss(self, step: int) -> torch.Tensor:
         config = self.config
@@ -146,14 +150,14 @@ class _Population:
             self.refine()
         batches = [draw() for draw in self.draws]
         segs = [gather_segments(self.data, b) for b in batches]
-        obs, act, mask = stacked_segments(segs)
+        obs, act, mask = stacked_segments(segs, self.device)
         mean, std = _moments(grouped_forward(self.params, config.network, obs, act, True), self.scales, config)
         losses = []
         for s, batch in enumerate(batches):
             targets = self.targets[s][:, batch]
             if config.loss == "energy":
                 with self.streams.of(s):
-                    eps = torch.randn((config.model_samples, *mean[s].shape), dtype=mean.dtype)
+                    eps = torch.randn((config.model_samples, *mean[s].shape), dtype=mean.dtype, device=self.device)
                 returns = segment_returns(mean[s] + std[s] * eps, mask[s], config.discount)
                 losses.append(energy_score(returns, targets))
                 continue
@@ -170,14 +174,15 @@ def fit_distributional_population(data: PreferenceData, config: DistributionalCo
         raise ValueError("data has no preference pairs")
     if not (batchable(config.network) and (config.prior == "uniform" or batchable(config.beta_prior.network))):
         return [fit_distributional(data, config, seed) for seed in seeds]
+    device = resolve_device(config.device, "reward.device")
     num_segments = data.segments.episodes.shape[0]
     items = map_items(data, config.itemisation, config.item_radius)
     if config.prior == "beta":
-        prior_models = fit_beta_prior_population(data, config.beta_prior, seeds, items)
+        prior_models = fit_beta_prior_population(data, config.beta_prior, seeds, items, device)
         priors = [prior_concentrations(m, data) for m in prior_models]
     else:
         priors = [(np.ones(num_segments), np.ones(num_segments)) for _ in seeds]
-    population = _Population(data, config, seeds, priors, items)
+    population = _Population(data, config, seeds, priors, items, device)
     if config.loss != "energy":
         population.refine()
         for s, targets in enumerate(population.targets):
@@ -191,4 +196,4 @@ def fit_distributional_population(data: PreferenceData, config: DistributionalCo
             model.sigma_scale.fill_(float(population.scales[s]))
         model.losses = losses[s]
         model.prior_alpha, model.prior_beta, model.items = *priors[s], items
-    return [m.eval() for m in population.models]
+    return [m.cpu().eval() for m in population.models]

@@ -17,6 +17,7 @@ import torch
 from torch import nn
 from torch.func import stack_module_state
 
+from drlhf_algos._device import resolve_device
 from drlhf_algos.preferences import PairSampler, PreferenceData, gather_windows
 from drlhf_algos.reward._training import child_seeds, run_steps
 from drlhf_algos.reward.bradley_terry import BradleyTerryConfig, bradley_terry_loss
@@ -70,8 +71,9 @@ class EnsembleRewardModel(RewardModel):
 def fit_ensemble(data: PreferenceData, config: EnsembleConfig = EnsembleConfig(), seed: int = 0):
     """Fit all members at once; member e draws batches from its own seeded sampler."""
     torch.manual_seed(seed)
-    model = EnsembleRewardModel(config, data.obs_dim, data.act_dim, data.segment_length)
     member = config.member
+    device = resolve_device(member.device, "reward.member.device")
+    model = EnsembleRewardModel(config, data.obs_dim, data.act_dim, data.segment_length).to(device)
     samplers = [PairSampler(data, member.batch_size, s) for s in child_seeds(seed, config.num_members)]
     t = data.segment_length
 
@@ -81,13 +83,14 @@ def fit_ensemble(data: PreferenceData, config: EnsembleConfig = EnsembleConfig()
         starts = np.concatenate([data.pair_starts[rows, 0], data.pair_starts[rows, 1]], axis=1)
         seg = gather_windows(data, episodes.reshape(-1), starts.reshape(-1), t)
         shape = (config.num_members, episodes.shape[1], t)
-        rewards = model.member_rewards(seg.observations.reshape(*shape, -1), seg.actions.reshape(*shape, -1))
-        returns = segment_returns(rewards, seg.mask.reshape(shape), member.discount)  # (E, 2B)
-        labels = torch.from_numpy(data.labels[rows].astype(np.float32))
+        obs, act = seg.observations.reshape(*shape, -1).to(device), seg.actions.reshape(*shape, -1).to(device)
+        rewards = model.member_rewards(obs, act)
+        returns = segment_returns(rewards, seg.mask.reshape(shape).to(device), member.discount)  # (E, 2B)
+        labels = torch.from_numpy(data.labels[rows].astype(np.float32)).to(device)
         half = rows.shape[1]
         # Sum over members of each member's mean loss: members are independent, so each gets its own gradient.
         return bradley_terry_loss(returns[:, :half], returns[:, half:], labels) * config.num_members
 
     model.train()
     model.losses = run_steps(model.parameters(), loss_fn, member.steps, member.learning_rate, member.weight_decay)
-    return model.eval()
+    return model.cpu().eval()

@@ -16,13 +16,18 @@ from torch.nn import functional as F
 
 from drlhf_algos.reward.networks import MLPConfig, build_network
 
-__all__ = ["GaussianRewardModel", "PointRewardModel", "RewardModel", "segment_returns"]
+__all__ = ["GaussianRewardModel", "PointRewardModel", "RewardModel", "model_device", "segment_returns"]
 
 
 def segment_returns(values: torch.Tensor, mask: torch.Tensor, discount: float = 1.0) -> torch.Tensor:
     """``sum_t discount^t values[..., t]`` over real steps: (..., T) -> (...,)."""
     weights = discount ** torch.arange(values.shape[-1], dtype=values.dtype, device=values.device)
     return (values * weights * mask).sum(-1)
+
+
+def model_device(model: nn.Module) -> torch.device:
+    """The device of ``model``'s parameters."""
+    return next(model.parameters()).device
 
 
 class RewardModel(nn.Module):
@@ -43,7 +48,7 @@ class RewardModel(nn.Module):
     ) -> torch.Tensor:
         """(num_samples, B, T) reparameterised per-step reward samples ``mean + std * eps``."""
         mean, std = self.predict(observations, actions)
-        eps = torch.randn((num_samples, *mean.shape), generator=generator, dtype=mean.dtype)
+        eps = torch.randn((num_samples, *mean.shape), generator=generator, dtype=mean.dtype, device=mean.device)
         return mean + std * eps
 
 

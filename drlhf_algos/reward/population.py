@@ -18,6 +18,7 @@ import torch
 from torch.func import stack_module_state
 from torch.nn import functional as F
 
+from drlhf_algos._device import resolve_device
 from drlhf_algos.preferences import PairSampler, PreferenceData, gather_windows
 from drlhf_algos.reward._training import child_seeds
 from drlhf_algos.reward.bradley_terry import BradleyTerryConfig, fit_bradley_terry
@@ -33,6 +34,7 @@ __all__ = [
     "fit_ensemble_population",
     "fit_reward_population",
     "population_steps",
+    "reseed",
     "stack_networks",
     "stacked_segments",
     "unstack_into",
@@ -45,24 +47,35 @@ def batchable(network_config) -> bool:
 
 
 class SeedStreams:
-    """One torch global random stream per seed: inside ``with streams.of(s)`` the global generator continues seed
-    ``s``'s stream where it left off, as in that seed's lone fit."""
+    """One torch global random stream per seed: inside ``with streams.of(s)`` the global generator of ``device``
+    continues seed ``s``'s stream where it left off, as in that seed's lone fit."""
 
-    def __init__(self):
+    def __init__(self, device: torch.device | str = "cpu"):
         self._states: list[torch.Tensor] = []
+        cuda = torch.device(device).type == "cuda"
+        self._get = torch.cuda.get_rng_state if cuda else torch.get_rng_state
+        self._set = torch.cuda.set_rng_state if cuda else torch.set_rng_state
 
     def start(self) -> int:
         """Record the current global state as a new seed's stream; returns its index."""
-        self._states.append(torch.get_rng_state())
+        self._states.append(self._get())
         return len(self._states) - 1
 
     @contextmanager
     def of(self, s: int) -> Iterator[None]:
-        torch.set_rng_state(self._states[s])
+        self._set(self._states[s])
         try:
             yield
         finally:
-            self._states[s] = torch.get_rng_state()
+            self._states[s] = self._get()
+
+
+def reseed(seed: int, device: torch.device) -> None:
+    """``torch.manual_seed(seed)`` for the generator that draws on ``device`` only (much cheaper per call)."""
+    if device.type == "cpu":
+        torch.default_generator.manual_seed(seed)
+    else:
+        torch.manual_seed(seed)
 
 
 def stack_networks(networks: list[torch.nn.Module]) -> dict[str, torch.Tensor]:
@@ -81,9 +94,10 @@ def unstack_into(params: dict[str, torch.Tensor], networks: list[torch.nn.Module
             param.copy_(rows if group > 1 else rows[0])
 
 
-def stacked_segments(batches) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """(observations, actions, mask) of one segment batch per seed, stacked to (S, B, T, ·)."""
-    return tuple(torch.stack([getattr(b, name) for b in batches]) for name in ("observations", "actions", "mask"))
+def stacked_segments(batches, device: torch.device) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """(observations, actions, mask) of one segment batch per seed, stacked to (S, B, T, ·) on ``device``."""
+    names = ("observations", "actions", "mask")
+    return tuple(torch.stack([getattr(b, name) for b in batches]).to(device) for name in names)
 
 
 def _clip_per_seed(params: list[torch.Tensor], seeds: int, max_norm: float) -> None:
@@ -124,23 +138,23 @@ def fit_bradley_terry_population(data: PreferenceData, config: BradleyTerryConfi
     """:func:`~drlhf_algos.reward.bradley_terry.fit_bradley_terry` of every seed, fitted as one population."""
     if not batchable(config.network):
         return [fit_bradley_terry(data, config, seed) for seed in seeds]
-    models = []
+    models, device = [], resolve_device(config.device, "reward.device")
     for seed in seeds:
         torch.manual_seed(seed)
-        models.append(PointRewardModel(config, data.obs_dim, data.act_dim, data.segment_length))
+        models.append(PointRewardModel(config, data.obs_dim, data.act_dim, data.segment_length).to(device))
     samplers = [PairSampler(data, config.batch_size, seed) for seed in seeds]
     params = stack_networks([m.network for m in models])
 
     def loss_fn(_step):
         batches = [s.sample() for s in samplers]
         obs, act, mask = (
-            torch.stack([torch.cat([getattr(b.first, n), getattr(b.second, n)]) for b in batches])
+            torch.stack([torch.cat([getattr(b.first, n), getattr(b.second, n)]) for b in batches]).to(device)
             for n in ("observations", "actions", "mask")
         )
         rewards = grouped_forward(params, config.network, obs, act, training=True).squeeze(-1)  # (S, 2B, T)
         returns = segment_returns(rewards, mask, config.discount)
         half = returns.shape[1] // 2
-        labels = torch.stack([b.labels for b in batches])
+        labels = torch.stack([b.labels for b in batches]).to(device)
         diff = returns[:, :half] - returns[:, half:]
         return F.binary_cross_entropy_with_logits(diff, labels, reduction="none").mean(1)
 
@@ -148,7 +162,7 @@ def fit_bradley_terry_population(data: PreferenceData, config: BradleyTerryConfi
     unstack_into(params, [m.network for m in models])
     for model, seed_losses in zip(models, losses, strict=True):
         model.losses = seed_losses
-    return [m.eval() for m in models]
+    return [m.cpu().eval() for m in models]
 
 
 def fit_ensemble_population(data: PreferenceData, config: EnsembleConfig, seeds: list[int]):
@@ -156,10 +170,10 @@ def fit_ensemble_population(data: PreferenceData, config: EnsembleConfig, seeds:
     member, e = config.member, config.num_members
     if not batchable(member.network):
         return [fit_ensemble(data, config, seed) for seed in seeds]
-    models, samplers = [], []
+    models, samplers, device = [], [], resolve_device(member.device, "reward.member.device")
     for seed in seeds:
         torch.manual_seed(seed)
-        models.append(EnsembleRewardModel(config, data.obs_dim, data.act_dim, data.segment_length))
+        models.append(EnsembleRewardModel(config, data.obs_dim, data.act_dim, data.segment_length).to(device))
         samplers += [PairSampler(data, member.batch_size, s) for s in child_seeds(seed, e)]
     names = list(models[0].stacked.keys())
     params = {k.replace("__", "."): torch.cat([m.stacked[k].detach() for m in models]).requires_grad_() for k in names}
@@ -171,10 +185,10 @@ def fit_ensemble_population(data: PreferenceData, config: EnsembleConfig, seeds:
         starts = np.concatenate([data.pair_starts[rows, 0], data.pair_starts[rows, 1]], axis=1)
         seg = gather_windows(data, episodes.reshape(-1), starts.reshape(-1), t)
         shape = (rows.shape[0], episodes.shape[1], t)
-        obs, act = seg.observations.reshape(*shape, -1), seg.actions.reshape(*shape, -1)
+        obs, act = seg.observations.reshape(*shape, -1).to(device), seg.actions.reshape(*shape, -1).to(device)
         rewards = grouped_forward(params, member.network, obs, act, training=True).squeeze(-1)
-        returns = segment_returns(rewards, seg.mask.reshape(shape), member.discount)  # (S * E, 2B)
-        labels = torch.from_numpy(data.labels[rows].astype(np.float32))
+        returns = segment_returns(rewards, seg.mask.reshape(shape).to(device), member.discount)  # (S * E, 2B)
+        labels = torch.from_numpy(data.labels[rows].astype(np.float32)).to(device)
         half = rows.shape[1]
         diff = returns[:, :half] - returns[:, half:]
         per_member = F.binary_cross_entropy_with_logits(diff, labels, reduction="none")
@@ -187,7 +201,7 @@ def fit_ensemble_population(data: PreferenceData, config: EnsembleConfig, seeds:
                 model.stacked[k].copy_(params[k.replace("__", ".")][s * e : (s + 1) * e])
     for model, seed_losses in zip(models, losses, strict=True):
         model.losses = seed_losses
-    return [m.eval() for m in models]
+    return [m.cpu().eval() for m in models]
 
 
 def fit_reward_population(data: PreferenceData, config, seeds: list[int]) -> list:

@@ -20,7 +20,13 @@ from drlhf_algos.cli import main
 
 FIXTURES = Path(__file__).parent / "fixtures"
 PRESET_NAMES = ("quick", "paper", "micro")
-ADDED = {"offline.target_actor=False", "offline.score_order='min_then_mean'", "train.device='cpu'"}
+ADDED = {
+    "offline.target_actor=False",
+    "offline.score_order='min_then_mean'",
+    "train.device='cpu'",
+    "reward.device='cpu'",
+    "reward.member.device='cpu'",
+}
 """Fields added since the fixture was written (``drlhf_algos.config.added_field``), at their defaults: printed by
 ``drlhf methods --config`` but left out of the resolved plain form, so the run keys stay."""
 
