@@ -4,7 +4,10 @@ Runs the main job into a fresh results folder (and a fresh Minari root unless ``
 per-run stage times the methods record. Stage shares are of the summed worker time; the last line is the ratio of
 worker time to wall time (the parallel speed-up of the local backend).
 
-    python bench/main_job.py [--workers 2] [--keep-datasets]
+    python bench/main_job.py [--workers 2] [--seeds 0 1 2 3 4 5 6 7] [--seed-by-seed] [--keep-datasets]
+
+``--seeds``: every method with these seeds (default: the main job's one seed), a population per method;
+``--seed-by-seed`` runs the seeds one after another instead.
 """
 
 from __future__ import annotations
@@ -20,6 +23,8 @@ from pathlib import Path
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--seeds", nargs="+", default=None, help="seeds of every method (default: the main job's)")
+    parser.add_argument("--seed-by-seed", action="store_true", help="run the seeds one after another")
     parser.add_argument("--keep-datasets", action="store_true", help="use the current Minari root")
     args = parser.parse_args()
     scratch = Path(tempfile.mkdtemp(prefix="drlhf-main-job-"))
@@ -28,7 +33,10 @@ def main() -> None:
     from drlhf_algos.cli import main as drlhf
 
     start = time.perf_counter()
-    code = drlhf(["bench", "--workers", str(args.workers), "--results", str(scratch / "runs"), "--quiet"])
+    argv = ["bench", "--workers", str(args.workers), "--results", str(scratch / "runs"), "--quiet"]
+    argv += [] if args.seeds is None else ["--seeds", *args.seeds]
+    argv += ["--seed-by-seed"] if args.seed_by_seed else []
+    code = drlhf(argv)
     wall = time.perf_counter() - start
     if code != 0:
         raise SystemExit(f"main job failed with exit code {code}")

@@ -4,6 +4,7 @@ one it gets run alone, up to float rounding, on the discrete Gridworld and the c
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -12,6 +13,7 @@ import torch
 
 from drlhf_algos.benchmark import RunSpec, run_sweep
 from drlhf_algos.benchmark.backends import populations_of
+from drlhf_algos.benchmark.execute import CACHE_DIR
 from drlhf_algos.offline import load_policy
 
 DATASETS = {
@@ -56,10 +58,13 @@ def test_specs_differing_only_in_seed_form_one_population():
 @pytest.mark.parametrize("method", [pytest.param("RLHF", marks=pytest.mark.slow), "D-RLHF"])
 def test_a_population_of_seeds_gives_each_seed_its_lone_result(env, method, minari_root, tmp_path, monkeypatch):
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(minari_root))
+    alone = run_sweep(_specs(env, method), str(tmp_path / "alone"), progress=False, populations=False)
+    # the lone runs' reward models, so that what is compared here is the offline population (the reward
+    # populations' own equality: tests/algos/test_reward_population.py)
+    shutil.copytree(tmp_path / "alone" / CACHE_DIR, tmp_path / "together" / CACHE_DIR)
     # seed 1 finishes alone first: the population then trains the two seeds still to do, and leaves seed 1 alone
     run_sweep(_specs(env, method, (1,)), str(tmp_path / "together"), progress=False)
     together = run_sweep(_specs(env, method), str(tmp_path / "together"), progress=False)
-    alone = run_sweep(_specs(env, method), str(tmp_path / "alone"), progress=False, populations=False)
     for a, b in zip(together, alone, strict=True):
         assert a["key"] == b["key"] and a["spec"] == b["spec"]
         # float rounding of the batched matmuls (see tests/algos/test_offline_continuous_population.py) only
