@@ -1,7 +1,7 @@
 """Wall time of S seeds of one (dataset, method) run as one population against one seed alone, through the harness.
 
-For each env, ``drlhf bench`` runs the method with seed 0 alone, then with seeds 0..S-1 (their offline learners one
-batched population; the reward models are fitted one seed after another) into fresh results folders, in one
+For each env, ``drlhf bench`` runs the method with seed 0 alone, then with seeds 0..S-1 (their reward models one
+batched population, then their offline learners another) into fresh results folders, in one
 process with one torch thread; the datasets are provided before any timing. Prints both walls, their ratio and the
 stage seconds summed over the seeds (reward model, offline RL, evaluation). ``--seed-by-seed`` also times the S
 seeds run one after another, the harness's old way.
@@ -61,7 +61,7 @@ def main() -> None:
         many, many_stages = _timed(drlhf, [*base, "--seeds", *seeds], scratch / env / "population")
         print(
             f"{env} {args.method} ({args.preset}): 1 seed {one:.1f} s; {args.seeds} seeds as a population "
-            f"{many:.1f} s = {many / one:.2f}x one seed",
+            f"{many:.1f} s = {many / one:.2f}x one seed (load average {os.getloadavg()[0]:.1f})",
             flush=True,
         )
         for name, stages in (("1 seed", one_stages), (f"{args.seeds} seeds", many_stages)):
