@@ -13,10 +13,19 @@ from contextlib import contextmanager
 
 import torch
 
-__all__ = ["child_seeds", "progress_bars", "run_steps"]
+__all__ = ["child_seeds", "progress_bars", "reseed", "run_steps"]
 
 _PROGRESS = contextvars.ContextVar("drlhf_reward_progress", default=False)
 _POSTFIX_UPDATES = 50  # refresh the loss shown about this many times per loop, not every step
+
+
+def reseed(seed: int, device: torch.device) -> None:
+    """``torch.manual_seed(seed)`` for the generator that draws on ``device`` only: the same draws there, at a
+    fraction of the cost per call (``torch.manual_seed`` also seeds every accelerator backend)."""
+    if device.type == "cpu":
+        torch.default_generator.manual_seed(seed)
+    else:
+        torch.manual_seed(seed)
 
 
 def child_seeds(seed: int, count: int) -> list[int]:

@@ -24,7 +24,7 @@ from torch import nn
 from torch.distributions import Beta
 
 from drlhf_algos.preferences import PairSampler, PreferenceData, gather_segments
-from drlhf_algos.reward._training import run_steps
+from drlhf_algos.reward._training import reseed, run_steps
 from drlhf_algos.reward.networks import TransformerConfig, build_network
 
 __all__ = ["BetaPriorConfig", "BetaPriorModel", "beta_elbo", "beta_kl", "fit_beta_prior", "prior_concentrations"]
@@ -147,7 +147,7 @@ def fit_beta_prior(
         label = torch.from_numpy(data.labels[rows].astype(np.float32)).to(device)
         wins = torch.cat([label, 1 - label])
         kl_weight = torch.from_numpy(1.0 / appearances[items.T.reshape(-1)].astype(np.float32)).to(device)
-        torch.manual_seed(generator_seed + step)  # rsample noise: reproducible per step
+        reseed(generator_seed + step, torch.device(device))  # rsample noise: reproducible per step
         elbo = beta_elbo(alpha, beta, wins, 1 - wins, kl_weight, config.alpha0, config.beta0, config.elbo_samples)
         return -elbo.sum() / len(rows)
 

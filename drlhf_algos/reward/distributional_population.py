@@ -16,6 +16,7 @@ from torch.nn import functional as F
 
 from drlhf_algos._device import resolve_device
 from drlhf_algos.preferences import PairSampler, PreferenceData, gather_segments
+from drlhf_algos.reward._training import reseed
 from drlhf_algos.reward.beta_prior import (
     LOG_CONCENTRATION_RANGE,
     BetaPriorConfig,
@@ -38,7 +39,6 @@ from drlhf_algos.reward.population import (
     SeedStreams,
     batchable,
     population_steps,
-    reseed,
     stack_networks,
     stacked_segments,
     unstack_into,

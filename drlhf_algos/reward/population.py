@@ -34,7 +34,6 @@ __all__ = [
     "fit_ensemble_population",
     "fit_reward_population",
     "population_steps",
-    "reseed",
     "stack_networks",
     "stacked_segments",
     "unstack_into",
@@ -68,14 +67,6 @@ class SeedStreams:
             yield
         finally:
             self._states[s] = self._get()
-
-
-def reseed(seed: int, device: torch.device) -> None:
-    """``torch.manual_seed(seed)`` for the generator that draws on ``device`` only (much cheaper per call)."""
-    if device.type == "cpu":
-        torch.default_generator.manual_seed(seed)
-    else:
-        torch.manual_seed(seed)
 
 
 def stack_networks(networks: list[torch.nn.Module]) -> dict[str, torch.Tensor]:
