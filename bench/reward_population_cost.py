@@ -26,8 +26,7 @@ def main() -> None:
 
     from drlhf_algos.methods.presets import method_config
     from drlhf_algos.preferences import from_minari
-    from drlhf_algos.reward import fit_reward_model
-    from drlhf_algos.reward.population import fit_reward_population
+    from drlhf_algos.reward import fit_reward_model, fit_reward_population
 
     torch.set_num_threads(1)
     data = from_minari(args.dataset)

@@ -45,11 +45,11 @@ from drlhf_algos.reward import (
     OnlineRewardFn,
     RewardLabels,
     fit_reward_model,
+    fit_reward_population,
     load_model,
     relabel,
     save_model,
 )
-from drlhf_algos.reward.population import fit_reward_population
 
 __all__ = [
     "EvaluationBudget",

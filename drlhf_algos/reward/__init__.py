@@ -10,7 +10,7 @@ from drlhf_algos.reward.bradley_terry import BradleyTerryConfig, fit_bradley_ter
 from drlhf_algos.reward.distributional import DistributionalConfig, fit_distributional
 from drlhf_algos.reward.ensemble import EnsembleConfig, fit_ensemble
 from drlhf_algos.reward.map_update import comparisons_from_labels, log_posterior, map_log_strengths
-from drlhf_algos.reward.methods import fit_reward_model
+from drlhf_algos.reward.methods import fit_reward_model, fit_reward_population
 from drlhf_algos.reward.models import RewardModel
 from drlhf_algos.reward.networks import MLPConfig, TransformerConfig
 from drlhf_algos.reward.online import OnlineRewardFn
@@ -33,6 +33,7 @@ __all__ = [
     "fit_distributional",
     "fit_ensemble",
     "fit_reward_model",
+    "fit_reward_population",
     "load_model",
     "log_posterior",
     "map_log_strengths",

@@ -18,9 +18,11 @@ from drlhf_algos.preferences import PreferenceData
 from drlhf_algos.reward._training import progress_bars
 from drlhf_algos.reward.bradley_terry import BradleyTerryConfig, fit_bradley_terry
 from drlhf_algos.reward.distributional import DistributionalConfig, fit_distributional
+from drlhf_algos.reward.distributional_population import fit_distributional_population
 from drlhf_algos.reward.ensemble import EnsembleConfig, fit_ensemble
+from drlhf_algos.reward.population import fit_bradley_terry_population, fit_ensemble_population
 
-__all__ = ["fit_reward_model"]
+__all__ = ["fit_reward_model", "fit_reward_population"]
 
 
 def fit_reward_model(data: PreferenceData, config, seed: int = 0, progress: bool = False):
@@ -40,3 +42,17 @@ def _fit(data: PreferenceData, config, seed: int):
     raise TypeError(
         f"config: expected BradleyTerryConfig, EnsembleConfig or DistributionalConfig, got {type(config).__name__}"
     )
+
+
+def fit_reward_population(data: PreferenceData, config, seeds: list[int]) -> list:
+    """The reward models of ``config`` for every seed (:func:`fit_reward_model`), fitted as one population
+    (:mod:`drlhf_algos.reward.population`); a single seed is fitted alone."""
+    if len(seeds) == 1:
+        return [fit_reward_model(data, config, seeds[0])]
+    if isinstance(config, BradleyTerryConfig):
+        return fit_bradley_terry_population(data, config, seeds)
+    if isinstance(config, EnsembleConfig):
+        return fit_ensemble_population(data, config, seeds)
+    if isinstance(config, DistributionalConfig):
+        return fit_distributional_population(data, config, seeds)
+    return [fit_reward_model(data, config, seed) for seed in seeds]

@@ -32,7 +32,6 @@ __all__ = [
     "batchable",
     "fit_bradley_terry_population",
     "fit_ensemble_population",
-    "fit_reward_population",
     "population_steps",
     "stack_networks",
     "stacked_segments",
@@ -193,21 +192,3 @@ def fit_ensemble_population(data: PreferenceData, config: EnsembleConfig, seeds:
     for model, seed_losses in zip(models, losses, strict=True):
         model.losses = seed_losses
     return [m.cpu().eval() for m in models]
-
-
-def fit_reward_population(data: PreferenceData, config, seeds: list[int]) -> list:
-    """The reward models of ``config`` for every seed (:func:`~drlhf_algos.reward.fit_reward_model`), fitted as one
-    population; a single seed is fitted alone."""
-    from drlhf_algos.reward.distributional import DistributionalConfig
-    from drlhf_algos.reward.distributional_population import fit_distributional_population
-    from drlhf_algos.reward.methods import fit_reward_model
-
-    if len(seeds) == 1:
-        return [fit_reward_model(data, config, seeds[0])]
-    if isinstance(config, BradleyTerryConfig):
-        return fit_bradley_terry_population(data, config, seeds)
-    if isinstance(config, EnsembleConfig):
-        return fit_ensemble_population(data, config, seeds)
-    if isinstance(config, DistributionalConfig):
-        return fit_distributional_population(data, config, seeds)
-    return [fit_reward_model(data, config, seed) for seed in seeds]

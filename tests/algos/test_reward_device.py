@@ -15,8 +15,8 @@ from drlhf_algos.reward import (
     EnsembleConfig,
     TransformerConfig,
     fit_reward_model,
+    fit_reward_population,
 )
-from drlhf_algos.reward.population import fit_reward_population
 
 torch.set_num_threads(1)
 CUDA = torch.cuda.is_available()

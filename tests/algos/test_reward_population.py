@@ -14,11 +14,11 @@ from drlhf_algos.reward import (
     MLPConfig,
     TransformerConfig,
     fit_reward_model,
+    fit_reward_population,
 )
 from drlhf_algos.reward.beta_prior import fit_beta_prior, prior_concentrations
 from drlhf_algos.reward.distributional_population import fit_beta_prior_population
 from drlhf_algos.reward.items import map_items
-from drlhf_algos.reward.population import fit_reward_population
 
 torch.set_num_threads(1)
 TINY_TF = TransformerConfig(d_model=16, num_heads=2, num_layers=1, feedforward_dim=32, dropout=0.0, max_length=16)
