@@ -3,12 +3,14 @@
 For the reward a learner trains on (true, learned mean, or Gaussian with per-transition std), :func:`solve` gives
 the policy the objective prescribes (expectation by value iteration; dynamic CVaR as CODAC's greedy target on a fine
 categorical support; static CVaR by dynamic programming over the threshold-augmented state, Bäuerle & Ott), and
-:mod:`.paths` the path it takes from the start and whether a recorded path is one it can take. It reads only the
-dataset (:class:`~drlhf_algos.offline.OfflineDataset`), never an env.
+:mod:`.paths` the path it takes from the start and whether a recorded path is one it can take; :mod:`.cql` the
+values discrete CQL converges to, penalty included. It reads only the dataset
+(:class:`~drlhf_algos.offline.OfflineDataset`), never an env.
 """
 
 from __future__ import annotations
 
+from .cql import behaviour_frequencies, branching_margin, solve_cql
 from .mdp import EmpiricalMDP, state_labels
 from .objectives import solve_dynamic_cvar, solve_expectation
 from .paths import follows, nominal_path, path_distribution
@@ -31,10 +33,13 @@ def solve(mdp: EmpiricalMDP, objective: str, alpha: float = 0.1):
 __all__ = [
     "OBJECTIVES",
     "EmpiricalMDP",
+    "behaviour_frequencies",
+    "branching_margin",
     "follows",
     "nominal_path",
     "path_distribution",
     "solve",
+    "solve_cql",
     "solve_dynamic_cvar",
     "solve_expectation",
     "solve_static_cvar",
