@@ -30,12 +30,19 @@ from risky_envs.datasets.recipe import Recipe, load_recipe
 from risky_envs.datasets.seeds import derive_seed
 
 
+def recipe_policies(recipe: Recipe):
+    """``make_policy(env, variant, seed)`` for the recipe's behaviour-policy family."""
+    from risky_envs.policies import make_policy
+
+    return lambda env, variant, seed: make_policy(env, variant, seed, recipe.behaviour)
+
+
 def collect(recipe: Recipe, progress: bool = False, make_policy=None) -> tuple[list[Episode], list[str], list[str]]:
     """All episodes of all behaviour policies, the policy variant of each, and each policy's class path."""
     from tqdm.auto import tqdm
 
     if make_policy is None:
-        from risky_envs.policies import make_policy
+        make_policy = recipe_policies(recipe)
     episodes, variants, classes = [], [], []
     for i, variant in enumerate(recipe.policies):
         env = gym.make(recipe.env_id, **recipe.env_kwargs)

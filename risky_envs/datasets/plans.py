@@ -32,11 +32,11 @@ NOISE_OFF: dict[str, dict] = {
 
 def noise_free_paths(recipe, make_policy=None) -> dict[str, dict[str, np.ndarray]]:
     """``{variant: {"observations" (T, D) float32, "actions" (T, ...), "costs" (T,)}}`` of each policy's plan."""
-    from risky_envs.datasets.builder import derive_seed
+    from risky_envs.datasets.builder import derive_seed, recipe_policies
     from risky_envs.datasets.collect import run_episode
 
     if make_policy is None:
-        from risky_envs.policies import make_policy
+        make_policy = recipe_policies(recipe)
     name = recipe.env_id.rpartition(":")[2]
     if name not in NOISE_OFF:
         raise ValueError(f"env_id: no noise-off kwargs for {recipe.env_id} in risky_envs.datasets.plans.NOISE_OFF")

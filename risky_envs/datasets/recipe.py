@@ -93,6 +93,9 @@ class Recipe:
     """JSON-plain constructor arguments of the env."""
     policies: tuple[str, ...] = ("risky", "risk_averse")
     """Behaviour policy variants, built with ``risky_envs.policies.make_policy``."""
+    behaviour: str = ""
+    """Which family of the env's behaviour policies plays the variants (``risky_envs.policies.FAMILIES``);
+    empty: the env's first ones. Left out of :meth:`to_dict` when empty, so older recipes keep their bytes."""
     seed: int = 0
     """Root of every seed of the build (episodes, policies, query sampling, labels)."""
     description: str = ""
@@ -108,7 +111,10 @@ class Recipe:
 
     def to_dict(self) -> dict:
         """JSON-plain form; ``Recipe.from_dict(r.to_dict()) == r``."""
-        return json.loads(json.dumps(dataclasses.asdict(self)))
+        data = json.loads(json.dumps(dataclasses.asdict(self)))
+        if not data["behaviour"]:
+            del data["behaviour"]
+        return data
 
     @classmethod
     def from_dict(cls, data: Any) -> Recipe:
@@ -177,6 +183,7 @@ def _check_recipe(r: Recipe) -> None:
         raise RecipeError(f"policies: expected a non-empty tuple of variant names, got {policies!r}")
     if len(set(policies)) != len(policies):
         raise RecipeError(f"policies: expected distinct variant names, got {list(r.policies)!r}")
+    _check_type("behaviour", r.behaviour, str, "a string")
     _check_type("description", r.description, str, "a string")
     if r.cost_threshold is not None:
         _check_type("cost_threshold", r.cost_threshold, (int, float), "a number >= 0 or null")

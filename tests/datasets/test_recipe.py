@@ -76,6 +76,15 @@ def test_round_trip_through_json():
     assert Recipe.from_dict(json.loads(json.dumps(recipe.to_dict()))) == recipe
 
 
+def test_behaviour_family_round_trips_and_an_empty_one_leaves_the_stored_form_unchanged():
+    plain = Recipe.from_dict(GOOD)
+    assert "behaviour" not in plain.to_dict() and plain.behaviour == ""
+    chosen = Recipe.from_dict({**GOOD, "behaviour": "gait"})
+    assert chosen.to_dict()["behaviour"] == "gait" and Recipe.from_dict(chosen.to_dict()) == chosen
+    with pytest.raises(RecipeError, match="behaviour: expected a string, got 3"):
+        Recipe.from_dict({**GOOD, "behaviour": 3})
+
+
 @pytest.mark.parametrize(
     ("data", "message"),
     [

@@ -74,4 +74,4 @@ class ToyChainPolicy:
 
 if ENV_ID not in gym.registry:
     gym.register(ENV_ID, entry_point="toy_chain:ToyChainEnv", max_episode_steps=30)
-risky_envs.policies._POLICIES.setdefault(ENV_ID, "toy_chain:ToyChainPolicy")  # test-only table entry
+risky_envs.policies.FAMILIES.setdefault(ENV_ID, {"toy": "toy_chain:ToyChainPolicy"})  # test-only table entry
