@@ -12,8 +12,9 @@ from risky_envs.datasets.recipe import list_recipes
 
 
 def summarize(dataset_id: str, verify: bool = False) -> dict:
-    """Counts, label balance and per-policy returns / violations (sum of ``info["cost"]`` over steps), of a
-    dataset checked as :func:`~risky_envs.datasets.reader.load_preference_dataset` checks it."""
+    """Counts, label balance and per-policy returns / violations (sum of ``info["cost"]`` over steps), success
+    and region-entry rates, of a dataset checked as :func:`~risky_envs.datasets.reader.load_preference_dataset`
+    checks it."""
     data = load_preference_dataset(dataset_id, verify=verify)
     metadata = data.dataset.storage.metadata
     episode_policy = {}
@@ -21,10 +22,13 @@ def summarize(dataset_id: str, verify: bool = False) -> dict:
         episode_policy.update({e: p["variant"] for e in range(*p["episodes"])})
     per_policy: dict[str, dict[str, list]] = {}
     for ep in data.episodes:
-        stats = per_policy.setdefault(episode_policy.get(ep.id, "unknown"), {"steps": [], "ret": [], "viol": []})
+        stats = per_policy.setdefault(
+            episode_policy.get(ep.id, "unknown"), {"steps": [], "ret": [], "viol": [], "success": []}
+        )
         stats["steps"].append(len(ep))
         stats["ret"].append(float(np.sum(ep.rewards)))
         stats["viol"].append(float(np.sum(ep.infos["cost"][1:])))
+        stats["success"].append(bool(ep.infos["success"][-1]) if "success" in ep.infos else None)
     label = data.table.label
     return {
         "dataset_id": dataset_id,
@@ -62,6 +66,9 @@ def summarize(dataset_id: str, verify: bool = False) -> dict:
                 "mean_return": float(np.mean(s["ret"])),
                 "mean_violations": float(np.mean(s["viol"])),
                 "max_violations": float(np.max(s["viol"])),
+                # episodes whose last step is at the goal (None: the env records no info["success"])
+                "success_rate": None if None in s["success"] else float(np.mean(s["success"])),
+                "entered_rate": float(np.mean(np.asarray(s["viol"]) > 0)),  # episodes with a risky step
             }
             for name, s in per_policy.items()
         },
@@ -87,11 +94,13 @@ def format_summary(s: dict) -> str:
         f"second preferred {lab['second_preferred']:.3f}  mean {lab['mean']:.3f}",
         "annotators: " + ", ".join(f"{a['id']} {a['name']} ({a['queries']})" for a in s["annotators"]),
         _references_line(s["references"]),
-        f"{'policy':<14}{'episodes':>9}{'steps':>9}{'return':>10}{'violations':>12}{'max viol.':>11}",
+        f"{'policy':<14}{'episodes':>9}{'steps':>9}{'return':>10}{'violations':>12}{'max viol.':>11}"
+        f"{'success':>9}{'entered':>9}",
     ]
     for name, p in s["policies"].items():
         lines.append(
             f"{name:<14}{p['episodes']:>9}{p['mean_steps']:>9.1f}{p['mean_return']:>10.2f}"
             f"{p['mean_violations']:>12.2f}{p['max_violations']:>11.0f}"
+            f"{'-' if p['success_rate'] is None else format(p['success_rate'], '.2f'):>9}{p['entered_rate']:>9.2f}"
         )
     return "\n".join(lines)

@@ -31,6 +31,9 @@ def test_build_list_info_export_checksum(capsys, minari_root, tmp_path):
     summary = json.loads(out)
     assert summary["policies"]["risk_averse"]["mean_violations"] == 0.0
     assert summary["policies"]["risky"]["mean_violations"] > 0
+    policies = summary["policies"]
+    assert policies["risk_averse"]["entered_rate"] == 0.0 and policies["risky"]["entered_rate"] > 0
+    assert summary["policies"]["risky"]["success_rate"] is None  # the toy chain records no info["success"]
     assert summary["annotators"] == [{"id": 0, "name": "paper", "queries": 40}]
     assert sum(summary["labels"][k] for k in ("first_preferred", "tie", "second_preferred")) == pytest.approx(1.0)
     code, out, _ = run(capsys, "export", TINY, "--format", "uni-rlhf", "--out", str(tmp_path / "export"))
