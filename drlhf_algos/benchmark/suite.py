@@ -51,6 +51,8 @@ SUITE: dict[str, SuiteEntry] = {
     **_grid_and_maze(),
     "RiskySwimmer-v0": SuiteEntry("RiskySwimmer-v0", "risky/swimmer-v0"),
     "RiskyAnt-v0": SuiteEntry("RiskyAnt-v0", "risky/ant-v0"),
+    # the closed-loop gaits' data, whose actions are a function of the observation (datasets/README.md)
+    "RiskyAnt-v0:gait": SuiteEntry("RiskyAnt-v0", "risky/ant-v1"),
 }
 
 

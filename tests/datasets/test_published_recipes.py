@@ -27,6 +27,7 @@ TINY_RECIPES = [
     pytest.param("risky/pointmaze/layout1-tiny-v2", marks=pytest.mark.slow),
     pytest.param("risky/swimmer-tiny-v0", marks=pytest.mark.slow),
     pytest.param("risky/ant-tiny-v0", marks=pytest.mark.slow),
+    pytest.param("risky/ant-tiny-v1", marks=pytest.mark.slow),
 ]
 
 
