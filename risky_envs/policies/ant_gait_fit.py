@@ -10,10 +10,12 @@ Three stages, two of them a cross-entropy method (sample a Gaussian population, 
    ``STEP_COST`` per step for an episode that reaches the goal, minus the final distance otherwise, and
    ``CROSSING_COST`` per risky step of the risk-averse variant.
 
-Reset seeds change every generation, so the search cannot overfit a few starts. Single-threaded MuJoCo is
-deterministic, so the same arguments give the same file on one machine:
+``--init FILE`` refines a parameter file instead: stage 3 again, at ``REFINE_SCALE`` of its spread, on whole
+episodes, keeping the final search mean. Reset seeds change every generation, so the search cannot overfit a few
+starts; everything is seeded (the resets, the search's generator) and MuJoCo runs single-threaded. The shipped
+file came from one fit and two refinements (``results/ant-v1/commands.sh``), e.g.
 
-    OMP_NUM_THREADS=1 python -m risky_envs.policies.ant_gait_fit --out risky_envs/policies/ant_gait.npz
+    OMP_NUM_THREADS=1 python -m risky_envs.policies.ant_gait_fit --out fit.npz --seed 1 --generations 40
 """
 
 from __future__ import annotations
