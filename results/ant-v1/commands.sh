@@ -16,5 +16,6 @@ pytest -m slow tests/envs/test_ant_gait.py tests/envs/test_ant_bc.py
 # behaviour cloning, 4 seeds x 5 episodes (run here as two processes of two seeds each)
 python results/ant-v1/bc.py --dataset risky/ant-v1 --seeds 0 1 --updates 5000 --episodes 5 --out results/ant-v1/bc-seeds01.json
 python results/ant-v1/bc.py --dataset risky/ant-v1 --seeds 2 3 --updates 5000 --episodes 5 --out results/ant-v1/bc-seeds23.json
-# the CQL Oracle at the quick preset, seed 0 (then: python -m drlhf_algos.benchmark.pack DIR)
+# the CQL Oracle at the quick preset, 4 seeds (then: python -m drlhf_algos.benchmark.pack DIR)
 drlhf bench --dataset risky/ant-v1 --methods Oracle --seeds 0 --workers 1 --results results/ant-v1/oracle-quick
+drlhf bench --dataset risky/ant-v1 --methods Oracle --seeds 123 321 666 --workers 1 --results results/ant-v1/oracle-quick
