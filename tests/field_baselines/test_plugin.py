@@ -105,3 +105,26 @@ def test_the_readme_bench_line_names_only_methods_that_exist():
     names = line.split("--methods", 1)[1].split()
     assert names == ["IQL-MR", "IQL-PT", "CPL", "IPL", "D-RLHF", "RLHF"]
     assert set(names) <= set(REGISTRY) | set(FACTORIES)
+
+
+def test_each_name_resolves_to_its_own_method_and_reward_model():
+    """The four names reach four methods through the harness's registry, not one: IQL-MR's reward network is an
+    MLP, IQL-PT's is RLHF's own, CPL and IPL fit no reward model; so their runs get four different keys."""
+    from field_baselines.cpl import CPL
+    from field_baselines.ipl import IPL
+    from field_baselines.iql import IQLMR
+
+    from drlhf_algos.benchmark.api import RunSpec
+    from drlhf_algos.benchmark.execute import resolve_config
+    from drlhf_algos.methods import method_config
+
+    resolved = {name: resolve_config(name, "quick", {}) for name in FACTORIES}
+    kinds = {name: type(method) for name, (method, _, _) in resolved.items()}
+    assert kinds == {"IQL-MR": IQLMR, "IQL-PT": IQLMR, "CPL": CPL, "IPL": IPL}
+    assert not resolved["IQL-MR"][0].transformer and resolved["IQL-PT"][0].transformer
+    assert type(resolved["IQL-MR"][1].reward.network).__name__ == "MLPConfig"
+    assert resolved["IQL-PT"][1].reward == method_config("RLHF", "quick").reward
+    keys = {
+        RunSpec("E", "d", name, 0, "quick", {}, {}).with_config(tree).key() for name, (_, tree, _) in resolved.items()
+    }
+    assert len(keys) == 4
