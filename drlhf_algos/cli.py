@@ -1,5 +1,6 @@
 """The ``drlhf`` command line: ``train`` one run, ``bench`` a matrix of envs x methods x seeds, ``report``,
-``diagnose`` a dataset's (and a reward model's) calibration.
+``diagnose`` a dataset's (and a reward model's) calibration, ``phase-cell`` its closed-form answer of expectation
+against CVaR under the posterior.
 
 Every error ends in one ``drlhf: error:`` line naming what it came from (the file, the field, the run key and
 method) and exit status 2; ``--debug`` shows the traceback instead. What can be checked before any work is:
@@ -147,18 +148,14 @@ def _diagnose(args) -> int:
     """``drlhf diagnose DATASET [--reward-model PATH | --method NAME]``: per-item evidence vs spread, JSON and PNG."""
     import json
 
-    from drlhf_algos.preferences import from_minari, from_npz
+    from drlhf_algos.preferences import from_npz
     from drlhf_algos.preferences.plans import load_plans
-    from drlhf_algos.reward.classes import policies_from_metadata
     from drlhf_algos.reward.diagnostics import diagnose, write_diagnostic
 
     if args.dataset.endswith(".npz"):
         data, policies = from_npz(args.dataset), None
     else:
-        import minari
-
-        data = from_minari(args.dataset)
-        policies = policies_from_metadata(minari.load_dataset(args.dataset).storage.metadata, data.episode_ids)
+        data, policies = _dataset_policies(args.dataset)
     plans = load_plans(args.plans) if args.plans else None
     model = _diagnosed_model(args, data)
     diagnostic = diagnose(
@@ -167,6 +164,44 @@ def _diagnose(args) -> int:
     json_path, png_path = write_diagnostic(diagnostic, args.out)
     print(json.dumps(diagnostic.summary(), indent=1))
     print(f"wrote {json_path} and {png_path}")
+    return 0
+
+
+def _dataset_policies(dataset_id: str):
+    """A Minari dataset's preference data and the behaviour policy of each episode (None where unrecorded)."""
+    import minari
+
+    from drlhf_algos.preferences import from_minari
+    from drlhf_algos.reward.classes import policies_from_metadata
+
+    data = from_minari(dataset_id)
+    return data, policies_from_metadata(minari.load_dataset(dataset_id).storage.metadata, data.episode_ids)
+
+
+def _phase_cell(args) -> int:
+    """``drlhf phase-cell DATASET --plans NPZ``: expectation and CVaR of both sides per pooling and normalisation."""
+    import json
+
+    from drlhf_algos._atomic import write_text_atomic
+    from drlhf_algos.methods.phase_cell import phase_cell
+    from drlhf_algos.preferences.plans import load_plans
+
+    data, policies = _dataset_policies(args.dataset)
+    _, config, _ = resolve_config("D-RLHF", args.preset, {})
+    offline = config.offline
+    plans = load_plans(args.plans)
+    report = phase_cell(data, plans, policies, offline.gamma, offline.cvar_alpha, args.draws, args.seed, args.exact)
+    summary = {"dataset": args.dataset, "gamma": offline.gamma, "alpha": offline.cvar_alpha, **report.summary()}
+    print("| pooling | normalisation | target | E risky | E safe | CVaR risky | CVaR safe | decisive | sigma decides |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for r in report.rows:
+        keys = ("expectation_risky", "expectation_safe", "cvar_risky", "cvar_safe")
+        values = " | ".join("-" if r[k] is None else f"{r[k]:.3f}" for k in keys)
+        flags = f"{'yes' if r['decisive'] else 'no'} | {'yes' if r['sigma_decides'] else 'no'}"
+        print(f"| {r['pooling']} | {r['normalisation']} | {r['target']} | {values} | {flags} |")
+    if args.out:
+        write_text_atomic(args.out, json.dumps(summary, indent=1) + "\n")
+        print(f"wrote {args.out}")
     return 0
 
 
@@ -257,6 +292,15 @@ def build_parser() -> argparse.ArgumentParser:
     methods.add_argument("--preset", choices=PRESETS, default="quick", help="preset of --config (default: quick)")
     methods.set_defaults(func=_methods)
     _add_diagnose_parser(sub)
+    cell = sub.add_parser("phase-cell", help="closed-form expectation vs CVaR of a discrete dataset's two policies")
+    cell.add_argument("dataset", help="Minari dataset id (discrete actions, behaviour policies recorded)")
+    cell.add_argument("--plans", required=True, help="noise-free paths (.npz of risky-envs datasets plans)")
+    cell.add_argument("--preset", choices=PRESETS, default="quick", help="D-RLHF preset giving gamma and CVaR alpha")
+    cell.add_argument("--draws", type=_count, default=32, help="perturb-and-MAP draws of the posterior (default: 32)")
+    cell.add_argument("--seed", type=_seed, default=0, help="seed of the draws (default: 0)")
+    cell.add_argument("--exact", action="store_true", help="add the exact optimum's path side (a minute or so)")
+    cell.add_argument("--out", help="also write the rows and the spread per item class as JSON")
+    cell.set_defaults(func=_phase_cell)
     paths = sub.add_parser("objective-paths", help="how often each Gridworld run took its objective's exact path")
     paths.add_argument("results", nargs="+", metavar="RESULTS_DIR", help="results folders written by `drlhf bench`")
     paths.add_argument("--out", metavar="DIR", help="also write table.md and runs.csv there")

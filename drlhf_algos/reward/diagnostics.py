@@ -36,10 +36,10 @@ from scipy.stats import spearmanr
 
 from drlhf_algos._atomic import atomic_path, write_text_atomic
 from drlhf_algos.preferences import PreferenceData, gather_segments
-from drlhf_algos.reward.classes import class_table, item_classes
+from drlhf_algos.reward.classes import _first_members, class_table, item_classes
 from drlhf_algos.reward.items import map_items, resolve_itemisation
 
-__all__ = ["Diagnostic", "diagnose", "item_evidence", "write_diagnostic"]
+__all__ = ["Diagnostic", "diagnose", "item_evidence", "posterior_draws", "write_diagnostic"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -88,15 +88,19 @@ def item_evidence(data: PreferenceData, index: np.ndarray, n: int) -> tuple[np.n
     return count, 1.0 - np.abs(2.0 * share - 1.0)
 
 
-def _posterior_std(data, index, n, draws: int, seed: int, prior=None) -> np.ndarray:
+def posterior_draws(data, index, n, draws: int = 32, seed: int = 0, prior=None) -> np.ndarray:
+    """(draws, n) perturb-and-MAP draws of each item's refined return (centred per draw) under ``prior``, a pair
+    of per-unique-segment ``(alpha, beta)`` arrays, or the uniform prior (the data's own evidence) by default."""
     from drlhf_algos.reward.distributional import DistributionalConfig, refined_returns
 
     config = DistributionalConfig(target_samples=draws, map_iterations=1000, map_tolerance=1e-6)
     alpha, beta = prior if prior is not None else (np.ones(index.size), np.ones(index.size))
     refined = refined_returns(data, alpha, beta, np.zeros(index.size), config, np.random.default_rng(seed), (index, n))
-    first = np.zeros(n, np.int64)
-    first[index[::-1]] = np.arange(index.size)[::-1]
-    return refined[:, first].std(axis=0)
+    return refined[:, _first_members(index, n)]
+
+
+def _posterior_std(data, index, n, draws: int, seed: int, prior=None) -> np.ndarray:
+    return posterior_draws(data, index, n, draws, seed, prior).std(axis=0)
 
 
 @torch.no_grad()
