@@ -131,3 +131,25 @@ def test_phase_cell_on_a_noisy_gridworld_keeps_the_plan_items_posterior(tmp_path
         )
     zero = rows["zero", "standardise", "paths"]
     assert zero["cvar_risky"] == pytest.approx(zero["expectation_risky"]) and not zero["sigma_decides"]
+
+
+def test_cli_writes_the_cell_and_names_a_bad_plans_file(tiny_gridworld_root, tmp_path, monkeypatch):
+    import json
+
+    from drlhf_algos.cli import main
+    from risky_envs.datasets import noise_free_paths
+    from risky_envs.datasets.plans import write_plans
+    from risky_envs.datasets.recipe import load_recipe
+
+    tiny = "risky/gridworld-layout1-tiny-v0"  # tiny_gridworld_root's dataset
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tiny_gridworld_root))
+    plans = write_plans(noise_free_paths(load_recipe(tiny)), tmp_path / "plans.npz")
+    out = tmp_path / "cell.json"
+    assert main(["phase-cell", tiny, "--plans", str(plans), "--draws", "4", "--out", str(out)]) == 0
+    cell = json.loads(out.read_text())
+    assert (cell["gamma"], cell["alpha"]) == (0.99, 0.1)  # D-RLHF's quick learner
+    assert len(cell["rows"]) == 3 * 3 * 2  # (zero, item, state_action) x (cost, standardise, none) x two targets
+    assert set(cell["decisive"]) == {
+        f"{r['pooling']}/{r['normalisation']}/{r['target']}" for r in cell["rows"] if r["decisive"]
+    }
+    assert main(["phase-cell", tiny, "--plans", str(tmp_path / "missing.npz")]) == 2
