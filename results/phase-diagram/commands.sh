@@ -30,9 +30,9 @@ for layout in 1 2 3; do
     cell "l$layout-$(noise $p)" "$layout" "" env_kwargs.random_action_prob=$p
   done
 done
-# 2. one factor at a time around p = 0.3 (the published recipe elsewhere): annotator margin, queries, segment
-#    length, episodes per policy (closed forms only)
-for layout in 1 2 3; do
+# 2. one factor at a time around p = 0.3 on layouts 1 and 2 (the published recipe elsewhere): annotator margin,
+#    queries, segment length, episodes per policy
+for layout in 1 2; do
   base="env_kwargs.random_action_prob=0.3"
   for m in 0.55 0.7 0.8; do cell "l$layout-p03-m${m#0.}" "$layout" "" $base annotators.0.oracle.params.p_risky=$m; done
   for q in 500 8000; do cell "l$layout-p03-q$q" "$layout" "" $base num_queries=$q; done

@@ -63,7 +63,7 @@ def describe(name: str) -> tuple[int, float, str]:
     m = re.fullmatch(r"l(\d)-p(\d)(\d)(?:-(.*))?", name)
     layout, noise, change = int(m[1]), int(m[2]) + int(m[3]) / 10, m[4] or ""
     labels = {"m": "p_risky 0.", "q": "queries ", "s": "segment ", "e": "episodes "}
-    return layout, noise, (labels[change[0]] + change[1:]) if change else "published"
+    return layout, noise, (labels[change[0]] + change[1:]) if change else "-"
 
 
 SPREAD_CLASSES = ("risky plan", "risky off plan", "risk_averse plan")
@@ -84,7 +84,7 @@ def table(cells: dict) -> str:
     head = ["cell", "layout", "p", "change", "step std: risky plan / off plan / safe plan"]
     head += [f"{norm}: {pool} {target}" for norm in NORMS for pool, target in COLUMNS]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for name, cell in sorted(cells.items(), key=lambda kv: (describe(kv[0])[2] != "published", describe(kv[0]))):
+    for name, cell in sorted(cells.items(), key=lambda kv: (describe(kv[0])[2] != "-", describe(kv[0]))):
         layout, noise, change = describe(name)
         marks = []
         for norm in NORMS:
