@@ -1,6 +1,6 @@
 """Behaviour cloning on a RiskyAnt dataset: does the data teach a policy that reaches the goal?
 
-The library has no behaviour-cloning method, so this fits one directly on the Minari episodes (no reward, no
+Fits ``drlhf_algos.offline.behaviour_cloning`` on the Minari episodes (no reward, no
 preference table): a 256x256 MLP with a tanh output regressed on the actions by mean squared error (Adam, lr 1e-3,
 batch 256, standardised observations), one fit per seed, then ``--episodes`` evaluation episodes per seed
 (reset seeds 10000 + 100 * seed + j), deterministic. Prints one line per seed and writes ``--out`` (JSON).
@@ -16,36 +16,10 @@ import time
 
 import minari
 import numpy as np
-import torch
 
 import risky_envs  # noqa: F401  (registers the envs)
 from drlhf_algos.benchmark.results import write_json_atomic
-
-
-def clone(observations: np.ndarray, actions: np.ndarray, updates: int, seed: int):
-    """The fitted policy ``obs -> action`` and its final training loss."""
-    torch.manual_seed(seed)
-    mean, std = observations.mean(0), observations.std(0) + 1e-3
-    x = torch.as_tensor((observations - mean) / std, dtype=torch.float32)
-    y = torch.as_tensor(actions, dtype=torch.float32)
-    net = torch.nn.Sequential(
-        torch.nn.Linear(x.shape[1], 256), torch.nn.ReLU(), torch.nn.Linear(256, 256), torch.nn.ReLU(),
-        torch.nn.Linear(256, y.shape[1]), torch.nn.Tanh(),
-    )  # fmt: skip
-    optimiser = torch.optim.Adam(net.parameters(), lr=1e-3)
-    generator = torch.Generator().manual_seed(seed)
-    for _ in range(updates):
-        batch = torch.randint(len(x), (256,), generator=generator)
-        loss = torch.mean((net(x[batch]) - y[batch]) ** 2)
-        optimiser.zero_grad()
-        loss.backward()
-        optimiser.step()
-
-    def act(obs: np.ndarray) -> np.ndarray:
-        with torch.no_grad():
-            return net(torch.as_tensor((obs - mean) / std, dtype=torch.float32)[None])[0].numpy()
-
-    return act, loss.item()
+from drlhf_algos.offline.behaviour_cloning import behaviour_cloning
 
 
 def evaluate(env, act, seeds) -> list[dict]:
@@ -79,7 +53,7 @@ def main() -> None:
     runs = []
     for seed in args.seeds:
         clock = time.perf_counter()
-        act, loss = clone(observations, actions, args.updates, seed)
+        act, loss = behaviour_cloning(observations, actions, updates=args.updates, seed=seed)
         rows = evaluate(env, act, [10000 + 100 * seed + j for j in range(args.episodes)])
         runs.append({"seed": seed, "updates": args.updates, "final_loss": loss, "episodes": rows})
         print(f"seed {seed}: loss {loss:.4f}, success {np.mean([r['success'] for r in rows]):.2f}, reward "

@@ -15,38 +15,10 @@ import numpy as np
 import pytest
 
 import risky_envs  # noqa: F401
+from drlhf_algos.offline.behaviour_cloning import behaviour_cloning
 from risky_envs.datasets.builder import build
 
 REPO_DATASETS = Path(__file__).resolve().parents[2] / "datasets"
-
-
-def clone(observations: np.ndarray, actions: np.ndarray, updates: int, seed: int):
-    """A 256x256 tanh-output MLP fitted to the actions by mean squared error; returns ``obs -> action``."""
-    import torch
-
-    torch.manual_seed(seed)
-    mean, std = observations.mean(0), observations.std(0) + 1e-3
-    x = torch.as_tensor((observations - mean) / std, dtype=torch.float32)
-    y = torch.as_tensor(actions, dtype=torch.float32)
-    net = torch.nn.Sequential(
-        torch.nn.Linear(x.shape[1], 256), torch.nn.ReLU(), torch.nn.Linear(256, 256), torch.nn.ReLU(),
-        torch.nn.Linear(256, y.shape[1]), torch.nn.Tanh(),
-    )  # fmt: skip
-    optimiser = torch.optim.Adam(net.parameters(), lr=1e-3)
-    generator = torch.Generator().manual_seed(seed)
-    for _ in range(updates):
-        batch = torch.randint(len(x), (256,), generator=generator)
-        loss = torch.mean((net(x[batch]) - y[batch]) ** 2)
-        optimiser.zero_grad()
-        loss.backward()
-        optimiser.step()
-
-    def act(obs: np.ndarray) -> np.ndarray:
-        with torch.no_grad():
-            inputs = torch.as_tensor((obs - mean) / std, dtype=torch.float32)
-            return net(inputs[None])[0].numpy()
-
-    return act
 
 
 def transitions(dataset_id: str) -> tuple[np.ndarray, np.ndarray]:
@@ -59,7 +31,7 @@ def test_a_small_gait_dataset_teaches_bc_to_walk_toward_the_goal(tmp_path, monke
     monkeypatch.setenv("RISKY_ENVS_RECIPES", str(REPO_DATASETS))
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path))
     build("risky/ant-tiny-v1")
-    act = clone(*transitions("risky/ant-tiny-v1"), updates=3000, seed=0)
+    act, _ = behaviour_cloning(*transitions("risky/ant-tiny-v1"), updates=3000, seed=0)
     env = gym.make("RiskyAnt-v0")
     start = math.dist((2.0, 2.0), (8.0, 8.0))
     for seed in (100, 101):
