@@ -108,8 +108,9 @@ def test_the_readme_bench_line_names_only_methods_that_exist():
 
 
 def test_each_name_resolves_to_its_own_method_and_reward_model():
-    """The four names reach four methods through the harness's registry, not one: IQL-MR's reward network is an
-    MLP, IQL-PT's is RLHF's own, CPL and IPL fit no reward model; so their runs get four different keys."""
+    """The four factories the entry points name reach four methods through the harness, not one: IQL-MR's reward
+    network is an MLP, IQL-PT's is RLHF's own, CPL and IPL fit no reward model; so their runs get four different
+    keys. (Resolved by ``module:factory``, which needs no install; `.ci/run` runs them by name once installed.)"""
     from field_baselines.cpl import CPL
     from field_baselines.ipl import IPL
     from field_baselines.iql import IQLMR
@@ -118,7 +119,7 @@ def test_each_name_resolves_to_its_own_method_and_reward_model():
     from drlhf_algos.benchmark.execute import resolve_config
     from drlhf_algos.methods import method_config
 
-    resolved = {name: resolve_config(name, "quick", {}) for name in FACTORIES}
+    resolved = {name: resolve_config(path, "quick", {}) for name, path in FACTORIES.items()}
     kinds = {name: type(method) for name, (method, _, _) in resolved.items()}
     assert kinds == {"IQL-MR": IQLMR, "IQL-PT": IQLMR, "CPL": CPL, "IPL": IPL}
     assert not resolved["IQL-MR"][0].transformer and resolved["IQL-PT"][0].transformer
