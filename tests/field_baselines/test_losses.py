@@ -116,10 +116,8 @@ def test_accuracy_counts_strict_labels_only_and_is_none_without_them():
     assert preference_accuracy(policy, {**segments, "label": torch.full((3,), 0.5)}, alpha=0.1) is None
 
 
-def test_update_order_and_inputs_are_the_references():
-    """Value on the *target* critic, actor weights from the target critic and the *new* value, critics regressed on
-    ``r + gamma (1 - done) V_new(s')``: each returned loss is recomputed here from those inputs."""
-    torch.manual_seed(0)
+def _learner_with_constant_critics() -> IQL:
+    """A small discrete IQL whose target critics output 5 and online critics 0 everywhere."""
     learner = IQL(3, IQLConfig(hidden=(8,), lr=1e-2), num_actions=2)
     for critic in learner.critics:
         torch.nn.init.zeros_(critic.net[-1].weight)
@@ -127,6 +125,14 @@ def test_update_order_and_inputs_are_the_references():
     for target in learner.target:
         torch.nn.init.zeros_(target.net[-1].weight)
         torch.nn.init.constant_(target.net[-1].bias, 5.0)  # target Q = 5, online Q = 0 everywhere
+    return learner
+
+
+def test_update_order_and_inputs_are_the_references():
+    """Value on the *target* critic, actor weights from the target critic and the *new* value, critics regressed on
+    ``r + gamma (1 - done) V_new(s')``: each returned loss is recomputed here from those inputs."""
+    torch.manual_seed(0)
+    learner = _learner_with_constant_critics()
     obs, next_obs = torch.randn(8, 3), torch.randn(8, 3)
     actions, rewards = torch.randint(0, 2, (8,)), torch.rand(8)
     done = torch.tensor([0.0, 1.0] * 4)
@@ -172,13 +178,7 @@ def test_ipl_update_reads_the_target_critic_and_the_new_value_as_the_reference()
 
     torch.manual_seed(0)
     config = IPLConfig(hidden=(8,), lr=1e-2)
-    learner = IQL(3, IQLConfig(hidden=(8,), lr=1e-2), num_actions=2)
-    for critic in learner.critics:
-        torch.nn.init.zeros_(critic.net[-1].weight)
-        torch.nn.init.zeros_(critic.net[-1].bias)
-    for target in learner.target:
-        torch.nn.init.zeros_(target.net[-1].weight)
-        torch.nn.init.constant_(target.net[-1].bias, 5.0)  # target Q = 5, online Q = 0 everywhere
+    learner = _learner_with_constant_critics()
     batch = {
         "obs": torch.randn(4, 2, 3, 3),
         "next_obs": torch.randn(4, 2, 3, 3),

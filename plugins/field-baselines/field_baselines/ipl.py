@@ -26,10 +26,8 @@ import torch.nn.functional as F
 from drlhf_algos import from_minari
 from drlhf_algos.benchmark import RunExtras, RunOutcome
 from field_baselines.cpl import pair_segments
-from field_baselines.iql import IQL, IQLConfig, expectile_loss
+from field_baselines.iql import IQL, MAX_WEIGHT, IQLConfig, expectile_loss
 from field_baselines.policy import action_space_of
-
-MAX_WEIGHT = 100.0
 
 
 @dataclass(frozen=True)
